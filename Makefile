@@ -1,0 +1,42 @@
+# Set-up is part of every target: a fresh machine needs only Python >= 3.10 and pip.
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+# The CPU build of torch; override for a GPU build, e.g. make TORCH_SPEC='torch==2.13.0' ...
+TORCH_SPEC ?= torch==2.13.0
+STAMP := $(VENV)/.installed
+ARGS ?=
+
+.PHONY: setup train test test-slow lint bench reproduce-small clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet "$(TORCH_SPEC)"
+	$(PY) -m pip install --quiet -e ".[dev,sweep,tensorboard]"
+	touch $(STAMP)
+
+## Train the default job: plain PPO on the 2-room task (ARGS="key=value ..." to override).
+train: $(STAMP)
+	$(PY) -m infodist.train $(ARGS)
+
+## The test suite (slow checks excluded; see test-slow).
+test: $(STAMP)
+	$(PY) -m pytest -q $(ARGS)
+
+test-slow: $(STAMP)
+	$(PY) -m pytest -q -m slow $(ARGS)
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check infodist transforms losses tests scripts
+	$(VENV)/bin/ruff format --check infodist transforms losses tests scripts
+
+## Throughput benchmark: raw env rate vs our training loop vs torch-ac (docs/benchmarks.md).
+bench: $(STAMP)
+	$(PY) -m pip install --quiet -e ".[bench]"
+	$(PY) -m infodist.bench $(ARGS)
+
+clean:
+	rm -rf runs multirun outputs .pytest_cache

@@ -1,0 +1,6 @@
+# M2: two rooms with lava tiles; touching lava ends the episode
+name: multiroom_lava
+gym_id: InfODist-MultiRoom-Lava-v0
+rooms: 2
+max_steps: 40
+full_obs: false   # true -> full 13x13x3 (WxHx3) view instead of the 7x7x3 egocentric view

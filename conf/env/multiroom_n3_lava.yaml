@@ -1,0 +1,6 @@
+# M2: three rooms with lava tiles off a shortest path
+name: multiroom_n3_lava
+gym_id: InfODist-MultiRoom-N3-Lava-v0
+rooms: 3
+max_steps: 60
+full_obs: false   # true -> full 13x13x3 (WxHx3) view instead of the 7x7x3 egocentric view

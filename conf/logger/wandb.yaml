@@ -1,0 +1,6 @@
+# metrics.csv plus Weights & Biases. WANDB_MODE (online/offline/disabled) wins over `mode`.
+backend: wandb
+project: infodist
+entity: null
+group: null
+mode: offline

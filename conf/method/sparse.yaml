@@ -1,0 +1,6 @@
+# Plain PPO on the environment's sparse reward (vanilla curriculum learning).
+name: sparse
+hooks: []             # TrainingHook objects (infodist/hooks.py) this method adds
+batch_transforms: []  # TorchRL Transforms applied to each collected batch before GAE
+loss:                 # factory (model, ppo) -> LossModule; plain ClipPPOLoss here
+  _target_: infodist.ppo.make_ppo_loss

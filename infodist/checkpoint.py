@@ -1,0 +1,67 @@
+"""Atomic checkpoints: a crash or SIGKILL mid-write never leaves a torn file behind."""
+
+from __future__ import annotations
+
+import os
+import pickle
+import random
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from infodist.errors import CheckpointError
+
+CHECKPOINT_NAME = "checkpoint.pt"
+
+
+def atomic_torch_save(obj: Any, path: Path) -> None:
+    """Write to a temp file in the same directory, fsync, then rename over ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    with open(tmp, "wb") as handle:
+        torch.save(obj, handle)
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: str | Path) -> dict[str, Any]:
+    """Load a checkpoint or raise a one-line ``CheckpointError`` saying what is wrong."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} does not exist; pass the path of a 'checkpoint.pt' "
+            "written by `python -m infodist.train` (it lies in the run directory)"
+        )
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=False)
+    except (RuntimeError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile, ValueError) as exc:
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} is corrupt or not a torch file ({exc.__class__.__name__}); "
+            "delete it to retrain, or pass another checkpoint"
+        ) from None
+    if not isinstance(state, dict) or "model" not in state or "config" not in state:
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} is not an infodist checkpoint (expected keys 'model' and "
+            "'config')"
+        )
+    return state
+
+
+def rng_state() -> dict[str, Any]:
+    """Every RNG the training loop draws from, so a resumed run continues the same streams."""
+    return {
+        "torch": torch.get_rng_state(),
+        "numpy": np.random.get_state(),
+        "python": random.getstate(),
+    }
+
+
+def set_rng_state(state: dict[str, Any]) -> None:
+    torch.set_rng_state(state["torch"])
+    np.random.set_state(state["numpy"])
+    random.setstate(state["python"])

@@ -1,0 +1,118 @@
+"""The typed top-level config and its range checks.
+
+Hydra checks types against this schema (``lr=abc`` fails naming the key and the type it
+needs); ``validate`` checks ranges, so a bad value fails before any work starts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING, DictConfig
+
+from infodist.errors import ConfigError
+from infodist.ppo import PPOConfig
+
+
+@dataclass
+class EvalConfig:
+    """Greedy evaluation on fresh layouts (seeds never used for training)."""
+
+    episodes: int = 200  # layouts in the final evaluation and in each periodic one
+    every_frames: int = 20_480  # periodic greedy evaluation; 0 disables it
+    num_envs: int = 20  # envs stepped in lockstep while evaluating
+    success_threshold: float = 0.9  # summary reports the first frame count reaching it
+
+
+@dataclass
+class CheckpointConfig:
+    every_updates: int = 10  # atomic checkpoint period (also written at the end)
+
+
+@dataclass
+class TrainConfig(PPOConfig):
+    """Everything ``python -m infodist.train`` reads; PPO fields are inherited flat."""
+
+    seed: int = 0  # seeds torch, numpy and every env's first layout
+    total_frames: int = 200_000  # env frames of this stage (summed over envs)
+    num_envs: int = 16  # envs stepped in lockstep per collection step
+    num_steps: int = 128  # rollout length per env per PPO iteration
+    num_workers: int = 1  # env worker processes (1 = step envs in the training process)
+    torch_threads: int = 0  # intra-op threads for the learner; 0 = one per core, at most 2
+    device: str = "cpu"
+    progress: bool = True  # tqdm bar on stderr
+    run_dir: str = "."  # filled in by Hydra with the job's output directory
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
+    method: Any = MISSING
+    env: Any = MISSING
+    logger: Any = MISSING
+
+
+def register_schema() -> None:
+    ConfigStore.instance().store(name="base_schema", node=TrainConfig)
+
+
+def ppo_config(cfg: DictConfig) -> PPOConfig:
+    """The PPO hyper-parameters of a composed config."""
+    return PPOConfig(**{f.name: cfg[f.name] for f in fields(PPOConfig)})
+
+
+def _require(ok: bool, key: str, value: Any, allowed: str) -> None:
+    if not ok:
+        raise ConfigError(f"invalid value {key}={value!r}: {key} must be {allowed}")
+
+
+def validate(cfg: DictConfig) -> None:
+    """Range checks that the type schema cannot express."""
+    positive_ints = ("total_frames", "num_envs", "num_steps", "num_workers", "epochs")
+    for key in positive_ints:
+        _require(cfg[key] > 0, key, cfg[key], "a positive integer")
+    _require(cfg.minibatch_size > 0, "minibatch_size", cfg.minibatch_size, "a positive integer")
+    _require(cfg.torch_threads >= 0, "torch_threads", cfg.torch_threads, ">= 0 (0 = auto)")
+    _require(cfg.lr > 0, "lr", cfg.lr, "a positive float")
+    _require(cfg.adam_eps > 0, "adam_eps", cfg.adam_eps, "a positive float")
+    for key in ("gamma", "gae_lambda"):
+        _require(0 <= cfg[key] <= 1, key, cfg[key], "in [0, 1]")
+    _require(0 < cfg.clip_epsilon < 1, "clip_epsilon", cfg.clip_epsilon, "in (0, 1)")
+    for key in ("entropy_coef", "value_coef"):
+        _require(cfg[key] >= 0, key, cfg[key], ">= 0")
+    _require(cfg.max_grad_norm > 0, "max_grad_norm", cfg.max_grad_norm, "a positive float")
+    _require(
+        cfg.num_workers <= cfg.num_envs,
+        "num_workers",
+        cfg.num_workers,
+        f"at most num_envs={cfg.num_envs}",
+    )
+    _require(cfg.eval.episodes > 0, "eval.episodes", cfg.eval.episodes, "a positive integer")
+    _require(cfg.eval.every_frames >= 0, "eval.every_frames", cfg.eval.every_frames, ">= 0")
+    _require(
+        cfg.checkpoint.every_updates > 0,
+        "checkpoint.every_updates",
+        cfg.checkpoint.every_updates,
+        "a positive integer",
+    )
+    _require(cfg.device == "cpu" or cfg.device.startswith("cuda"), "device", cfg.device,
+             "'cpu' or 'cuda[:N]'")
+
+
+CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
+
+
+def compose(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
+    """Compose ``conf/config.yaml`` with overrides outside a Hydra job (tests, notebooks).
+
+    ``run_dir`` resolves through Hydra's runtime, so pass ``run_dir=PATH`` to resolve it.
+    """
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    register_schema()
+    if GlobalHydra.instance().is_initialized():
+        GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return hydra_compose(config_name="config", overrides=list(overrides))

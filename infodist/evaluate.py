@@ -1,0 +1,141 @@
+"""Greedy evaluation on fresh layouts.
+
+``python -m infodist.evaluate checkpoint=PATH env=NAME episodes=N seed=S`` prints one JSON
+line with ``success_rate``, ``mean_return``, ``mean_length`` and ``episodes``.
+Episode k always uses layout seed ``episode_seeds(S, N)[k]``, so the numbers do not
+depend on how many envs step in lockstep.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Callable
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+from infodist.envs import make_env
+from infodist.errors import InfodistError
+
+#: Offset between training and evaluation seed streams, so evaluation layouts are fresh.
+EVAL_STREAM = 7_919
+
+
+def episode_seeds(seed: int, episodes: int) -> list[int]:
+    """Layout seeds of the evaluation episodes: a stream disjoint from the training one."""
+    rng = np.random.SeedSequence([seed, EVAL_STREAM])
+    return [int(s) for s in rng.generate_state(episodes, dtype=np.uint32)]
+
+
+def evaluate_greedy(
+    act: Callable[[np.ndarray], np.ndarray],
+    env_name: str,
+    episodes: int,
+    seed: int,
+    full_obs: bool = False,
+    num_envs: int = 20,
+) -> dict[str, float]:
+    """Run ``episodes`` greedy episodes on layouts ``episode_seeds(seed, episodes)``."""
+    seeds = episode_seeds(seed, episodes)
+    width = min(num_envs, episodes)
+    vec = SyncVectorEnv(
+        [lambda: make_env(env_name, full_obs=full_obs)] * width,
+        autoreset_mode=AutoresetMode.DISABLED,
+    )
+    returns = np.zeros(episodes)
+    lengths = np.zeros(episodes, dtype=np.int64)
+    successes = np.zeros(episodes, dtype=bool)
+    slot_episode = np.arange(width)
+    obs, _ = vec.reset(seed=seeds[:width])
+    next_episode = width
+    active = np.ones(width, dtype=bool)
+    try:
+        while active.any():
+            obs, reward, terminated, truncated, _ = vec.step(act(obs))
+            idx = slot_episode[active]
+            returns[idx] += reward[active]
+            lengths[idx] += 1
+            successes[idx] |= terminated[active] & (reward[active] > 0)
+            done = terminated | truncated
+            if not done.any():
+                continue
+            # Autoreset is off, so every done slot is reset (idle slots on an unseeded layout
+            # whose results are ignored) before the vector env may step again.
+            reset_seeds: list[int | None] = [None] * width
+            for slot in np.flatnonzero(done & active):
+                if next_episode < episodes:
+                    slot_episode[slot] = next_episode
+                    reset_seeds[slot] = seeds[next_episode]
+                    next_episode += 1
+                else:
+                    active[slot] = False
+            new_obs, _ = vec.reset(seed=reset_seeds, options={"reset_mask": done})
+            obs = np.where(done[:, None, None, None], new_obs, obs)
+    finally:
+        vec.close()
+    return {
+        "success_rate": float(successes.mean()),
+        "mean_return": float(returns.mean()),
+        "mean_length": float(lengths.mean()),
+        "episodes": int(episodes),
+    }
+
+
+USAGE = (
+    "usage: python -m infodist.evaluate checkpoint=PATH [env=NAME] [episodes=200] [seed=0]\n"
+    "  env defaults to the env the checkpoint was trained on"
+)
+
+
+def parse_args(argv: list[str]) -> dict[str, str]:
+    allowed = {"checkpoint", "env", "episodes", "seed", "num_envs"}
+    args: dict[str, str] = {}
+    for item in argv:
+        key, sep, value = item.partition("=")
+        if not sep or key not in allowed:
+            raise InfodistError(
+                f"unknown argument {item!r}; allowed: {', '.join(sorted(allowed))}\n{USAGE}"
+            )
+        args[key] = value
+    if "checkpoint" not in args:
+        raise InfodistError(f"missing checkpoint=PATH\n{USAGE}")
+    return args
+
+
+def _int_arg(args: dict[str, str], key: str, default: int, minimum: int) -> int:
+    raw = args.get(key, str(default))
+    try:
+        value = int(raw)
+    except ValueError:
+        value = minimum - 1
+    if value < minimum:
+        raise InfodistError(f"invalid value {key}={raw!r}: {key} must be an integer >= {minimum}")
+    return value
+
+
+def main(argv: list[str] | None = None) -> int:
+    from infodist.checkpoint import load_checkpoint
+    from infodist.policy import GreedyPolicy, model_from_checkpoint
+
+    try:
+        args = parse_args(sys.argv[1:] if argv is None else argv)
+        episodes = _int_arg(args, "episodes", 200, 1)
+        seed = _int_arg(args, "seed", 0, 0)
+        num_envs = _int_arg(args, "num_envs", 20, 1)
+        state = load_checkpoint(args["checkpoint"])
+        env_cfg = state["config"]["env"]
+        env_name = args.get("env", env_cfg["name"])
+        policy = GreedyPolicy(model_from_checkpoint(state))
+        result = evaluate_greedy(
+            policy.act, env_name, episodes, seed, env_cfg["full_obs"], num_envs
+        )
+    except InfodistError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

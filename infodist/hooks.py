@@ -1,0 +1,68 @@
+"""The extension points a method plugs into the generic PPO loop.
+
+A method is a config that lists batch transforms, hooks and a loss factory. The loop
+(``infodist.trainer``) knows nothing of any method: it wraps the collection policy with
+every hook, applies every batch transform before GAE, calls the hooks around each PPO
+update, and minimises whatever ``loss_*`` terms the loss module returns.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from omegaconf import DictConfig
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.envs import Transform
+from torchrl.modules import ActorValueOperator
+from torchrl.objectives import LossModule
+
+#: Batch key of a bool [num_envs, steps] mask; frames where it is False are not trained on
+#: (e.g. JSRL guide steps). GAE still sees the whole trajectory.
+TRAIN_MASK_KEY = "train_mask"
+
+
+@dataclass
+class TrainContext:
+    """What a hook may read or change: the live model, loss, optimiser and counters."""
+
+    cfg: DictConfig
+    model: ActorValueOperator
+    loss_module: LossModule
+    optimizer: torch.optim.Optimizer
+    run_dir: Path
+    frames: int = 0
+    updates: int = 0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class TrainingHook:
+    """Base class: every method is free to override any subset of these."""
+
+    def setup(self, ctx: TrainContext) -> None:
+        """Called once after the model, loss and optimiser exist (and after a resume)."""
+
+    def wrap_policy(self, policy: TensorDictModuleBase, ctx: TrainContext) -> TensorDictModuleBase:
+        """Return the module the collector acts with (a roll-in guide wraps the learner)."""
+        return policy
+
+    def batch_transforms(self) -> list[Transform]:
+        """Transforms applied to each collected batch before GAE (learned rewards)."""
+        return []
+
+    def before_update(self, batch: TensorDictBase, ctx: TrainContext) -> dict[str, float]:
+        """After GAE, before the PPO epochs; returns metrics to log."""
+        return {}
+
+    def after_update(self, batch: TensorDictBase, ctx: TrainContext) -> dict[str, float]:
+        """After the PPO epochs; returns metrics to log."""
+        return {}
+
+    def state_dict(self) -> dict[str, Any]:
+        return {}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what ``state_dict`` returned (on resume)."""

@@ -1,0 +1,53 @@
+"""A trained agent as a plain object: greedy actions and critic features from numpy."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+from torchrl.envs.utils import set_exploration_type
+from torchrl.envs.utils import ExplorationType
+from torchrl.modules import ActorValueOperator
+
+from infodist.checkpoint import load_checkpoint
+from infodist.models import FEATURES_KEY, OBS_KEY, make_actor_critic
+from infodist.vector_env import NUM_ACTIONS
+
+
+class GreedyPolicy:
+    """``act(obs)``: argmax actions; ``features(obs)``: the critic's penultimate 64-d layer."""
+
+    def __init__(self, model: ActorValueOperator) -> None:
+        self.model = model
+        self._policy = model.get_policy_operator()
+        self._value = model.get_value_operator()
+
+    def _td(self, obs: np.ndarray) -> TensorDict:
+        obs_t = torch.as_tensor(np.asarray(obs, dtype=np.uint8))
+        return TensorDict({OBS_KEY: obs_t}, batch_size=obs_t.shape[:1])
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            return self._policy(self._td(obs)).get("action").numpy()
+
+    @torch.no_grad()
+    def features(self, obs: np.ndarray) -> np.ndarray:
+        return self._value(self._td(obs)).get(FEATURES_KEY).numpy()
+
+
+def model_from_checkpoint(state: dict) -> ActorValueOperator:
+    model = make_actor_critic(tuple(state["obs_shape"]), NUM_ACTIONS)
+    model.load_state_dict(state["model"])
+    model.eval()
+    return model
+
+
+def load_policy(path: str | Path) -> GreedyPolicy:
+    """Load ``checkpoint.pt`` (or a run dir holding one) as a greedy policy."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "checkpoint.pt"
+    return GreedyPolicy(model_from_checkpoint(load_checkpoint(path)))

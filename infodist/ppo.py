@@ -1,0 +1,103 @@
+"""PPO pieces from TorchRL: the clipped loss, GAE and the minibatch update epochs."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import LazyTensorStorage, SamplerWithoutReplacement, TensorDictReplayBuffer
+from torchrl.modules import ActorValueOperator
+from torchrl.objectives import ClipPPOLoss, LossModule
+from torchrl.objectives.value import GAE
+
+
+@dataclass
+class PPOConfig:
+    """PPO hyper-parameters (torch-ac / rl-starter-files names in parentheses)."""
+
+    lr: float = 1e-3
+    adam_eps: float = 1e-8
+    epochs: int = 4
+    minibatch_size: int = 256
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_epsilon: float = 0.2
+    entropy_coef: float = 0.01
+    value_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    normalize_advantage: bool = False
+    clip_value_loss: bool = True
+
+
+def make_ppo_loss(model: ActorValueOperator, ppo: PPOConfig) -> ClipPPOLoss:
+    """torch-ac's PPO objective: clipped surrogate, clipped L2 value loss, entropy bonus."""
+    loss = ClipPPOLoss(
+        actor_network=model.get_policy_operator(),
+        critic_network=model.get_value_operator(),
+        clip_epsilon=ppo.clip_epsilon,
+        entropy_coeff=ppo.entropy_coef,
+        critic_coeff=ppo.value_coef,
+        loss_critic_type="l2",
+        normalize_advantage=ppo.normalize_advantage,
+        clip_value=ppo.clip_value_loss,
+    )
+    loss.set_keys(sample_log_prob="action_log_prob")
+    return loss
+
+
+def make_gae(model: ActorValueOperator, cfg: PPOConfig) -> GAE:
+    """GAE over a [num_envs, steps] batch; bootstraps on truncation, not on termination."""
+    return GAE(
+        gamma=cfg.gamma,
+        lmbda=cfg.gae_lambda,
+        value_network=model.get_value_operator(),
+        average_gae=False,
+        shifted=True,
+    )
+
+
+def make_minibatch_buffer(frames_per_batch: int, minibatch_size: int) -> TensorDictReplayBuffer:
+    """Each epoch visits every frame of the batch once, in random minibatches."""
+    return TensorDictReplayBuffer(
+        storage=LazyTensorStorage(frames_per_batch),
+        sampler=SamplerWithoutReplacement(drop_last=False),
+        batch_size=minibatch_size,
+    )
+
+
+def loss_total(losses: TensorDictBase) -> torch.Tensor:
+    """Sum of every ``loss_*`` entry: auxiliary losses plug in by naming their key so."""
+    return sum(value for key, value in losses.items() if key.startswith("loss_"))
+
+
+def ppo_update(
+    batch: TensorDictBase,
+    loss_module: LossModule,
+    optimizer: torch.optim.Optimizer,
+    buffer: TensorDictReplayBuffer,
+    cfg: PPOConfig,
+) -> dict[str, float]:
+    """``cfg.epochs`` passes of minibatch SGD on one collected batch; returns mean metrics."""
+    buffer.empty()
+    buffer.extend(batch.reshape(-1))
+    sums: dict[str, float] = defaultdict(float)
+    count = 0
+    params = [p for group in optimizer.param_groups for p in group["params"]]
+    minibatches = -(-batch.numel() // cfg.minibatch_size)
+    for _ in range(cfg.epochs):
+        for _ in range(minibatches):
+            minibatch = buffer.sample()
+            losses = loss_module(minibatch)
+            total = loss_total(losses)
+            optimizer.zero_grad(set_to_none=True)
+            total.backward()
+            grad_norm = torch.nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
+            optimizer.step()
+            for key, value in losses.items():
+                if value.numel() == 1:
+                    sums[f"ppo/{key}"] += float(value.detach())
+            sums["ppo/grad_norm"] += float(grad_norm)
+            count += 1
+    return {key: value / count for key, value in sums.items()}

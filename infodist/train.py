@@ -1,0 +1,50 @@
+"""``python -m infodist.train [method=M] [env=E] [key=value ...]``: one training job.
+
+With no arguments: plain PPO ("sparse") on the 2-room task ``multiroom_n2``.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+from infodist.config import register_schema
+from infodist.errors import InfodistError
+
+
+def run_name(override_dirname: str) -> str:
+    """Name of the output sub-dir: the overrides that change the run, or 'default'."""
+    return override_dirname.replace("/", "_") or "default"
+
+
+OmegaConf.register_new_resolver("infodist.run_name", run_name, replace=True)
+register_schema()
+
+
+def run(cfg: DictConfig) -> dict:
+    """Run the job a composed config describes and return its summary."""
+    from infodist.trainer import Trainer
+
+    return Trainer(cfg).train()
+
+
+@hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+def main(cfg: DictConfig) -> float | None:
+    try:
+        summary = run(cfg)
+    except InfodistError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    print(
+        "summary: "
+        + ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
+                    for k, v in summary.items()),
+        flush=True,
+    )
+    return summary.get("final_success")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,347 @@
+"""One PPO training stage: collect, transform, GAE, update, log, checkpoint, evaluate.
+
+Reads top to bottom like TorchRL's ``sota-implementations/ppo``. Method-specific behaviour
+enters only through the objects ``make_method`` builds from ``cfg.method``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDictBase
+from torchrl.collectors import Collector
+from torchrl.envs import Transform
+
+from infodist.checkpoint import (
+    CHECKPOINT_NAME,
+    atomic_torch_save,
+    load_checkpoint,
+    rng_state,
+    set_rng_state,
+)
+from infodist.config import ppo_config, validate
+from infodist.errors import CheckpointError
+from infodist.evaluate import evaluate_greedy
+from infodist.hooks import TRAIN_MASK_KEY, TrainContext, TrainingHook
+from infodist.metrics import ExperimentLogger
+from infodist.models import make_actor_critic
+from infodist.policy import GreedyPolicy
+from infodist.ppo import make_gae, make_minibatch_buffer, ppo_update
+from infodist.vector_env import NUM_ACTIONS, MiniGridVecEnv
+
+SUMMARY_NAME = "summary.json"
+logging.getLogger("torchrl").setLevel(logging.WARNING)
+#: Config keys that may change between a run and its resume (budgets and logging only).
+RESUMABLE_KEYS = ("total_frames", "logger", "progress", "eval", "checkpoint", "run_dir")
+
+
+@dataclass
+class Method:
+    """What a method adds to plain PPO, instantiated from ``cfg.method``."""
+
+    hooks: list[TrainingHook] = field(default_factory=list)
+    batch_transforms: list[Transform] = field(default_factory=list)
+
+
+def make_method(cfg: DictConfig) -> Method:
+    hooks = [instantiate(h) for h in cfg.method.get("hooks", [])]
+    transforms = [instantiate(t) for t in cfg.method.get("batch_transforms", [])]
+    for hook in hooks:
+        transforms.extend(hook.batch_transforms())
+    return Method(hooks=hooks, batch_transforms=transforms)
+
+
+def make_loss(cfg: DictConfig, model):
+    """``cfg.method.loss`` is a factory ``(model, ppo_cfg) -> LossModule``; PPO by default."""
+    factory = instantiate(cfg.method.loss, _partial_=True)
+    return factory(model=model, ppo=ppo_config(cfg))
+
+
+def set_torch_threads(requested: int) -> int:
+    threads = requested or min(2, os.cpu_count() or 1)
+    torch.set_num_threads(threads)
+    return threads
+
+
+def seed_everything(seed: int) -> None:
+    import random
+
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def comparable_config(cfg: DictConfig | dict) -> dict[str, Any]:
+    """The part of a config that must match for a resume to continue the same run."""
+    container = cfg if isinstance(cfg, dict) else OmegaConf.to_container(cfg, resolve=True)
+    return {k: v for k, v in container.items() if k not in RESUMABLE_KEYS}
+
+
+def check_resumable(saved: dict, cfg: DictConfig, path: Path) -> None:
+    old, new = comparable_config(saved), comparable_config(cfg)
+    if old != new:
+        diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+        raise CheckpointError(
+            f"run dir {str(path.parent)!r} holds a run with a different config (keys differ: "
+            f"{', '.join(diff)}); rerun with the same config to resume it, or choose another "
+            "run dir with hydra.run.dir=..."
+        )
+
+
+def batch_metrics(batch: TensorDictBase) -> dict[str, float]:
+    """Training-episode statistics of the episodes that ended inside this batch."""
+    done = batch.get(("next", "done")).squeeze(-1)
+    if not done.any():
+        return {"train/episodes": 0}
+    nxt = batch.get("next")
+    return {
+        "train/episodes": int(done.sum()),
+        "train/success": float(nxt.get("success").squeeze(-1)[done].float().mean()),
+        "train/return": float(nxt.get("episode_return").squeeze(-1)[done].mean()),
+        "train/length": float(nxt.get("episode_length").squeeze(-1)[done].float().mean()),
+    }
+
+
+def trainable_frames(batch: TensorDictBase) -> TensorDictBase:
+    if TRAIN_MASK_KEY in batch.keys():
+        return batch[batch.get(TRAIN_MASK_KEY)]
+    return batch
+
+
+class Trainer:
+    """A resumable PPO stage writing ``metrics.csv``, ``checkpoint.pt``, ``summary.json``."""
+
+    def __init__(self, cfg: DictConfig) -> None:
+        validate(cfg)
+        self.cfg = cfg
+        self.run_dir = Path(cfg.run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.ckpt_path = self.run_dir / CHECKPOINT_NAME
+        self.ppo = ppo_config(cfg)
+        self.threads = set_torch_threads(cfg.torch_threads)
+        seed_everything(cfg.seed)
+
+        probe = MiniGridVecEnv(cfg.env.name, 1, full_obs=cfg.env.full_obs)
+        self.obs_shape = tuple(probe.observation_spec["observation"].shape[1:])
+        probe.close()
+        self.model = make_actor_critic(self.obs_shape, NUM_ACTIONS)
+        if cfg.get("init_from"):
+            self.model.load_state_dict(load_checkpoint(cfg.init_from)["model"])
+        self.method = make_method(cfg)
+        self.loss_module = make_loss(cfg, self.model)
+        self.optimizer = torch.optim.Adam(
+            self.loss_module.parameters(), lr=self.ppo.lr, eps=self.ppo.adam_eps
+        )
+        self.gae = make_gae(self.model, self.ppo)
+        self.ctx = TrainContext(cfg, self.model, self.loss_module, self.optimizer, self.run_dir)
+        self.frames_to_threshold: int | None = None
+        self.resumed = self._maybe_resume()
+        for hook in self.method.hooks:
+            hook.setup(self.ctx)
+
+    # -- checkpoints ------------------------------------------------------------------------
+    def _maybe_resume(self) -> bool:
+        if not self.ckpt_path.exists():
+            return False
+        state = load_checkpoint(self.ckpt_path)
+        check_resumable(state["config"], self.cfg, self.ckpt_path)
+        self.model.load_state_dict(state["model"])
+        self.loss_module.load_state_dict(state["loss"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        for hook, hook_state in zip(self.method.hooks, state["hooks"], strict=True):
+            hook.load_state_dict(hook_state)
+        self.ctx.frames, self.ctx.updates = state["frames"], state["updates"]
+        self.frames_to_threshold = state.get("frames_to_threshold")
+        set_rng_state(state["rng"])
+        return True
+
+    def save_checkpoint(self) -> None:
+        atomic_torch_save(
+            {
+                "model": self.model.state_dict(),
+                "loss": self.loss_module.state_dict(),
+                "optimizer": self.optimizer.state_dict(),
+                "hooks": [hook.state_dict() for hook in self.method.hooks],
+                "frames": self.ctx.frames,
+                "updates": self.ctx.updates,
+                "frames_to_threshold": self.frames_to_threshold,
+                "rng": rng_state(),
+                "obs_shape": list(self.obs_shape),
+                "config": OmegaConf.to_container(self.cfg, resolve=True),
+            },
+            self.ckpt_path,
+        )
+
+    # -- evaluation -------------------------------------------------------------------------
+    def evaluate(self, episodes: int | None = None) -> dict[str, float]:
+        """Greedy success on fresh layouts (the evaluation seed stream of ``cfg.seed``)."""
+        self.model.eval()
+        result = evaluate_greedy(
+            GreedyPolicy(self.model).act,
+            self.cfg.env.name,
+            episodes or self.cfg.eval.episodes,
+            self.cfg.seed,
+            self.cfg.env.full_obs,
+            self.cfg.eval.num_envs,
+        )
+        self.model.train()
+        return result
+
+    def _record_eval(self, row: dict[str, Any]) -> None:
+        result = self.evaluate()
+        row["eval/success"] = result["success_rate"]
+        row["eval/return"] = result["mean_return"]
+        row["eval/length"] = result["mean_length"]
+        if self.frames_to_threshold is None and (
+            result["success_rate"] >= self.cfg.eval.success_threshold
+        ):
+            self.frames_to_threshold = self.ctx.frames
+
+    # -- the loop ---------------------------------------------------------------------------
+    def _env_seed(self) -> int:
+        """First-run layouts come from ``cfg.seed``; a resume draws a fresh, fixed stream."""
+        if self.ctx.updates == 0:
+            return int(self.cfg.seed)
+        seq = np.random.SeedSequence([int(self.cfg.seed), self.ctx.updates])
+        return int(seq.generate_state(1, dtype=np.uint32)[0])
+
+    def make_collector(self) -> Collector:
+        cfg = self.cfg
+        frames_per_batch = cfg.num_envs * cfg.num_steps
+        remaining = cfg.total_frames - self.ctx.frames
+        batches = -(-remaining // frames_per_batch)
+        env = MiniGridVecEnv(
+            cfg.env.name, cfg.num_envs, cfg.num_workers, cfg.env.full_obs, seed=self._env_seed()
+        )
+        policy = self.model.get_policy_operator()
+        for hook in self.method.hooks:
+            policy = hook.wrap_policy(policy, self.ctx)
+        return Collector(
+            env,
+            policy,
+            frames_per_batch=frames_per_batch,
+            total_frames=batches * frames_per_batch,
+            auto_register_policy_transforms=False,
+        )
+
+    def train(self) -> dict[str, Any]:
+        cfg = self.cfg
+        summary_path = self.run_dir / SUMMARY_NAME
+        if self.ctx.frames >= cfg.total_frames and summary_path.exists():
+            return json.loads(summary_path.read_text())
+        logger = ExperimentLogger(cfg, self.run_dir, self.ctx.updates if self.resumed else None)
+        buffer = make_minibatch_buffer(cfg.num_envs * cfg.num_steps, self.ppo.minibatch_size)
+        start_frames = self.ctx.frames
+        train_seconds = 0.0
+        wall_start = time.perf_counter()
+        next_eval = self._next_eval_frames()
+        progress = self._progress_bar()
+        collector = None
+        try:
+            if self.ctx.frames < cfg.total_frames:
+                collector = self.make_collector()
+                tick = time.perf_counter()
+                for batch in collector:
+                    row = self._iteration(batch, buffer)
+                    train_seconds += time.perf_counter() - tick
+                    row["time/fps"] = (self.ctx.frames - start_frames) / train_seconds
+                    if next_eval and self.ctx.frames >= next_eval:
+                        self._record_eval(row)
+                        next_eval = self._next_eval_frames()
+                    row["time/wall"] = time.perf_counter() - wall_start
+                    logger.log(row)
+                    if self.ctx.updates % cfg.checkpoint.every_updates == 0:
+                        self.save_checkpoint()
+                    self._advance_progress(progress, row)
+                    tick = time.perf_counter()
+            final = self.evaluate()
+            if self.frames_to_threshold is None and (
+                final["success_rate"] >= cfg.eval.success_threshold
+            ):
+                self.frames_to_threshold = self.ctx.frames
+            self.save_checkpoint()
+            summary = {
+                "method": cfg.method.name,
+                "env": cfg.env.name,
+                "seed": int(cfg.seed),
+                "frames": self.ctx.frames,
+                "updates": self.ctx.updates,
+                "wall_time_s": time.perf_counter() - wall_start,
+                "train_time_s": train_seconds,
+                "fps": (self.ctx.frames - start_frames) / train_seconds if train_seconds else None,
+                "final_success": final["success_rate"],
+                "final_return": final["mean_return"],
+                "final_length": final["mean_length"],
+                "eval_episodes": final["episodes"],
+                "frames_to_threshold": self.frames_to_threshold,
+                "success_threshold": cfg.eval.success_threshold,
+                "resumed": self.resumed,
+                "torch_threads": self.threads,
+            }
+            tmp = summary_path.with_name(f".{SUMMARY_NAME}.tmp")
+            tmp.write_text(json.dumps(summary, indent=2))
+            os.replace(tmp, summary_path)
+            return summary
+        finally:
+            if collector is not None:
+                collector.shutdown()
+            if progress is not None:
+                progress.close()
+            logger.close()
+
+    def _iteration(self, batch: TensorDictBase, buffer) -> dict[str, Any]:
+        """One PPO iteration on a collected [num_envs, num_steps] batch."""
+        for transform in self.method.batch_transforms:
+            batch = transform(batch)
+        with torch.no_grad():
+            self.gae(batch)
+        row: dict[str, Any] = {}
+        for hook in self.method.hooks:
+            row.update(hook.before_update(batch, self.ctx))
+        row.update(ppo_update(trainable_frames(batch), self.loss_module, self.optimizer,
+                              buffer, self.ppo))
+        self.ctx.frames += batch.numel()
+        self.ctx.updates += 1
+        for hook in self.method.hooks:
+            row.update(hook.after_update(batch, self.ctx))
+        row.update(batch_metrics(batch))
+        return {"update": self.ctx.updates, "frames": self.ctx.frames, **row}
+
+    def _next_eval_frames(self) -> int:
+        every = self.cfg.eval.every_frames
+        return (self.ctx.frames // every + 1) * every if every else 0
+
+    def _progress_bar(self):
+        if not self.cfg.progress:
+            return None
+        from tqdm import tqdm
+
+        return tqdm(
+            total=self.cfg.total_frames,
+            initial=self.ctx.frames,
+            unit="frames",
+            unit_scale=True,
+            dynamic_ncols=True,
+            desc=f"{self.cfg.method.name}/{self.cfg.env.name}/seed{self.cfg.seed}",
+        )
+
+    def _advance_progress(self, progress, row: dict[str, Any]) -> None:
+        if progress is None:
+            return
+        progress.update(self.ctx.frames - progress.n)
+        postfix = {"fps": f"{row['time/fps']:.0f}"}
+        if "train/success" in row:
+            postfix["success"] = f"{row['train/success']:.2f}"
+        if "eval/success" in row:
+            postfix["eval"] = f"{row['eval/success']:.2f}"
+        progress.set_postfix(postfix, refresh=False)

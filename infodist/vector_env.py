@@ -1,0 +1,147 @@
+"""TorchRL env over a gymnasium vector env of MiniGrid tasks.
+
+TorchRL's ``ParallelEnv`` and ``SerialEnv`` spend far more time in IPC and TensorDict
+bookkeeping than MiniGrid spends simulating, so we step a gymnasium vector env with
+automatic resets disabled and let TorchRL drive partial resets through ``_reset`` masks.
+Episode statistics (return, length, success) are tracked here in numpy so that logging
+needs no extra transforms on the hot path.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from functools import partial
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from infodist.envs import make_env
+
+#: Number of MiniGrid actions (left, right, forward, pickup, drop, toggle, done).
+NUM_ACTIONS = 7
+
+
+def worker_seeds(seed: int, num_envs: int) -> list[int]:
+    """Well-separated per-env seeds: env i of run s never shares a layout stream with run s+1."""
+    children = np.random.SeedSequence(seed).spawn(num_envs)
+    return [int(child.generate_state(1, dtype=np.uint32)[0]) for child in children]
+
+
+def make_gym_vector_env(
+    env_name: str, num_envs: int, num_workers: int = 1, full_obs: bool = False
+) -> gym.vector.VectorEnv:
+    """A gymnasium vector env with autoreset disabled (TorchRL resets done envs itself)."""
+    fns: list[Callable[[], gym.Env]] = [
+        partial(make_env, env_name, full_obs=full_obs) for _ in range(num_envs)
+    ]
+    if num_workers <= 1:
+        return SyncVectorEnv(fns, copy=False, autoreset_mode=AutoresetMode.DISABLED)
+    from infodist.sharded_vector_env import ShardedVectorEnv
+
+    return ShardedVectorEnv(fns, num_workers=num_workers)
+
+
+class MiniGridVecEnv(EnvBase):
+    """A batch of MiniGrid envs as one TorchRL env with batch size ``[num_envs]``.
+
+    Keys: ``observation`` (uint8 image), ``action`` (int64 index), and in ``next``:
+    ``reward``, ``done``/``terminated``/``truncated``, plus ``success``,
+    ``episode_return`` and ``episode_length`` (running values; final at ``done``).
+    """
+
+    _batch_locked = True
+
+    def __init__(
+        self,
+        env_name: str,
+        num_envs: int,
+        num_workers: int = 1,
+        full_obs: bool = False,
+        seed: int = 0,
+    ) -> None:
+        super().__init__(batch_size=torch.Size([num_envs]), device="cpu")
+        self.env_name = env_name
+        self.num_envs = num_envs
+        self._vec = make_gym_vector_env(env_name, num_envs, num_workers, full_obs)
+        obs_shape = self._vec.single_observation_space.shape
+        self._return = np.zeros(num_envs, dtype=np.float32)
+        self._length = np.zeros(num_envs, dtype=np.int64)
+        self._pending_seeds: list[int] | None = worker_seeds(seed, num_envs)
+        n = (num_envs,)
+        self.observation_spec = Composite(
+            observation=Bounded(0, 255, shape=n + obs_shape, dtype=torch.uint8),
+            success=Categorical(2, shape=n + (1,), dtype=torch.bool),
+            episode_return=Unbounded(shape=n + (1,), dtype=torch.float32),
+            episode_length=Unbounded(shape=n + (1,), dtype=torch.int64),
+            shape=n,
+        )
+        self.action_spec = Categorical(NUM_ACTIONS, shape=n, dtype=torch.int64)
+        self.reward_spec = Unbounded(shape=n + (1,), dtype=torch.float32)
+
+    # -- EnvBase API -------------------------------------------------------------------------
+    def _set_seed(self, seed: int | None) -> None:
+        self._pending_seeds = worker_seeds(0 if seed is None else seed, self.num_envs)
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        mask = None
+        if tensordict is not None and "_reset" in tensordict.keys():
+            mask = tensordict.get("_reset").reshape(self.num_envs).numpy().copy()
+        seeds = self._pending_seeds
+        self._pending_seeds = None
+        if mask is None or mask.all():
+            obs, _ = self._vec.reset(seed=seeds)
+            mask = np.ones(self.num_envs, dtype=bool)
+        else:
+            obs, _ = self._vec.reset(seed=seeds, options={"reset_mask": mask})
+        self._return[mask] = 0.0
+        self._length[mask] = 0
+        return self._observation_td(obs, np.zeros(self.num_envs, dtype=bool))
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        actions = tensordict.get("action").numpy()
+        obs, reward, terminated, truncated, _ = self._vec.step(actions)
+        reward = reward.astype(np.float32)
+        self._return += reward
+        self._length += 1
+        success = terminated & (reward > 0)
+        out = self._observation_td(obs, success)
+        done = terminated | truncated
+        out.set("reward", torch.from_numpy(reward).unsqueeze(-1))
+        out.set("terminated", torch.from_numpy(terminated.copy()).unsqueeze(-1))
+        out.set("truncated", torch.from_numpy(truncated.copy()).unsqueeze(-1))
+        out.set("done", torch.from_numpy(done).unsqueeze(-1))
+        return out
+
+    def _observation_td(self, obs: np.ndarray, success: np.ndarray) -> TensorDict:
+        return TensorDict(
+            {
+                "observation": torch.from_numpy(np.array(obs, dtype=np.uint8, copy=True)),
+                "success": torch.from_numpy(success.copy()).unsqueeze(-1),
+                "episode_return": torch.from_numpy(self._return.copy()).unsqueeze(-1),
+                "episode_length": torch.from_numpy(self._length.copy()).unsqueeze(-1),
+            },
+            batch_size=self.batch_size,
+        )
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        self._vec.close()
+        super().close(raise_if_closed=raise_if_closed)
+
+
+def random_actions(num_envs: int, rng: np.random.Generator) -> np.ndarray:
+    """Uniform random MiniGrid actions, for raw-rate benchmarks."""
+    return rng.integers(0, NUM_ACTIONS, size=num_envs)
+
+
+__all__: Sequence[str] = [
+    "NUM_ACTIONS",
+    "MiniGridVecEnv",
+    "make_gym_vector_env",
+    "random_actions",
+    "worker_seeds",
+]

@@ -1,0 +1,51 @@
+"""Shared fixtures: configs composed from the real conf/ tree, tiny budgets."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from infodist.config import compose
+
+ROOT = Path(__file__).resolve().parent.parent
+
+#: Overrides that make any job tiny: a couple of PPO iterations, short evaluations.
+TINY = (
+    "num_envs=4",
+    "num_steps=32",
+    "minibatch_size=64",
+    "epochs=1",
+    "total_frames=256",
+    "eval.episodes=4",
+    "eval.every_frames=0",
+    "progress=false",
+    "torch_threads=1",
+)
+
+
+@pytest.fixture
+def make_cfg(tmp_path):
+    """``make_cfg(*overrides)`` -> a composed config whose run dir is a fresh temp dir."""
+
+    def _make(*overrides: str, run_dir: Path | None = None):
+        run_dir = run_dir or tmp_path / "run"
+        return compose([*TINY, f"run_dir={run_dir}", *overrides])
+
+    return _make
+
+
+def run_module(module: str, *args: str, cwd: Path | None = None, timeout: float = 300):
+    """Run ``python -m module args`` like a user would; returns the CompletedProcess."""
+    env = {**os.environ, "WANDB_MODE": "disabled", "HYDRA_FULL_ERROR": "0"}
+    return subprocess.run(
+        [sys.executable, "-m", module, *args],
+        cwd=cwd or ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )

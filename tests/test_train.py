@@ -1,0 +1,137 @@
+"""The PPO stage end to end: learning, determinism, resume after SIGKILL, checkpoints."""
+
+from __future__ import annotations
+
+import csv
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from infodist import load_policy
+from infodist.checkpoint import CHECKPOINT_NAME, load_checkpoint
+from infodist.errors import CheckpointError
+from infodist.trainer import Trainer
+from tests.conftest import ROOT, run_module
+
+
+def read_metrics(run_dir):
+    with open(run_dir / "metrics.csv", newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def test_ppo_learns_one_room_task(make_cfg, tmp_path):
+    """A 1-room task: a random policy rarely succeeds greedily; 12k PPO frames suffice."""
+    cfg = make_cfg(
+        "env=multiroom_n1",
+        "num_envs=8",
+        "num_steps=64",
+        "minibatch_size=128",
+        "epochs=4",
+        "total_frames=12288",
+        "eval.episodes=100",
+    )
+    untrained = Trainer(cfg).evaluate()
+    summary = Trainer(cfg).train()
+    assert summary["frames"] == 12288
+    assert summary["final_success"] >= 0.6
+    assert summary["final_success"] > untrained["success_rate"] + 0.3
+
+
+def test_same_seed_same_metrics(make_cfg, tmp_path):
+    drop = {"time/fps", "time/wall"}
+    runs = []
+    for name in ("a", "b"):
+        run_dir = tmp_path / name
+        Trainer(make_cfg("total_frames=512", run_dir=run_dir)).train()
+        runs.append([{k: v for k, v in r.items() if k not in drop} for r in read_metrics(run_dir)])
+    assert len(runs[0]) == 4
+    assert runs[0] == runs[1]
+    other = tmp_path / "c"
+    Trainer(make_cfg("total_frames=512", "seed=1", run_dir=other)).train()
+    changed = [{k: v for k, v in r.items() if k not in drop} for r in read_metrics(other)]
+    assert changed != runs[0]
+
+
+def test_outputs_and_evaluation_round_trip(make_cfg, tmp_path):
+    run_dir = tmp_path / "run"
+    summary = Trainer(make_cfg(run_dir=run_dir)).train()
+    written = json.loads((run_dir / "summary.json").read_text())
+    assert written == summary
+    for key in ("frames", "wall_time_s", "fps", "final_success", "frames_to_threshold"):
+        assert key in summary
+    header = read_metrics(run_dir)[0].keys()
+    for key in ("frames", "time/wall", "time/fps", "ppo/loss_objective", "ppo/loss_critic",
+                "ppo/loss_entropy", "ppo/entropy", "ppo/kl_approx", "ppo/explained_variance"):
+        assert key in header
+
+    policy = load_policy(run_dir / CHECKPOINT_NAME)
+    obs = np.random.default_rng(0).integers(0, 11, size=(5, 7, 7, 3), dtype=np.uint8)
+    actions = policy.act(obs)
+    assert actions.shape == (5,) and actions.dtype == np.int64
+    assert ((0 <= actions) & (actions < 7)).all()
+    assert policy.features(obs).shape == (5, 64)
+
+    result = run_module(
+        "infodist.evaluate", f"checkpoint={run_dir / CHECKPOINT_NAME}", "env=multiroom_n2",
+        "episodes=6", "seed=3",
+    )
+    assert result.returncode == 0, result.stderr
+    line = json.loads(result.stdout.strip().splitlines()[-1])
+    assert set(line) == {"success_rate", "mean_return", "mean_length", "episodes"}
+    assert line["episodes"] == 6
+
+
+def test_evaluate_cli_rejects_missing_and_corrupt_checkpoints(tmp_path):
+    missing = run_module("infodist.evaluate", f"checkpoint={tmp_path / 'nope.pt'}")
+    assert missing.returncode == 2 and "does not exist" in missing.stderr
+    corrupt = tmp_path / "bad.pt"
+    corrupt.write_bytes(b"not a checkpoint")
+    bad = run_module("infodist.evaluate", f"checkpoint={corrupt}")
+    assert bad.returncode == 2 and "corrupt" in bad.stderr
+    assert "Traceback" not in bad.stderr + missing.stderr
+    with pytest.raises(CheckpointError, match="corrupt"):
+        load_checkpoint(corrupt)
+
+
+def test_kill_and_rerun_resumes_from_last_checkpoint(tmp_path):
+    """SIGKILL mid-run, rerun the same command: it continues, losing < 1 checkpoint interval."""
+    run_dir = tmp_path / "run"
+    args = [
+        "num_envs=4", "num_steps=32", "minibatch_size=64", "epochs=1", "total_frames=12800",
+        "eval.every_frames=0", "eval.episodes=4", "checkpoint.every_updates=5",
+        "torch_threads=1", "progress=false", f"hydra.run.dir={run_dir}",
+    ]
+    cmd = [sys.executable, "-m", "infodist.train", *args]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ckpt = run_dir / CHECKPOINT_NAME
+    deadline = time.time() + 120
+    while time.time() < deadline and not (ckpt.exists() and load_checkpoint(ckpt)["updates"] >= 10):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    killed_at = load_checkpoint(ckpt)["updates"]
+    assert 10 <= killed_at < 100, "the run finished before it could be killed"
+    rows_before = len(read_metrics(run_dir))
+    assert rows_before - killed_at < 5
+
+    result = run_module("infodist.train", *args)
+    assert result.returncode == 0, result.stderr
+    rows = read_metrics(run_dir)
+    assert [int(r["update"]) for r in rows] == list(range(1, 101))
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["resumed"] and summary["frames"] == 12800
+    # A finished run is detected: rerunning returns its summary without training.
+    again = run_module("infodist.train", *args)
+    assert again.returncode == 0 and len(read_metrics(run_dir)) == 100
+
+
+def test_resume_refuses_a_different_config(make_cfg, tmp_path):
+    run_dir = tmp_path / "run"
+    Trainer(make_cfg(run_dir=run_dir)).train()
+    with pytest.raises(CheckpointError, match="lr"):
+        Trainer(make_cfg("lr=0.5", run_dir=run_dir))
