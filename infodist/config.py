@@ -45,6 +45,8 @@ class TrainConfig(PPOConfig):
     device: str = "cpu"
     progress: bool = True  # tqdm bar on stderr
     run_dir: str = "."  # filled in by Hydra with the job's output directory
+    cache_dir: str = "cache"  # finished teachers / source stages shared between jobs
+    init_from: str | None = None  # checkpoint whose model weights initialise this stage
     eval: EvalConfig = field(default_factory=EvalConfig)
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
     method: Any = MISSING

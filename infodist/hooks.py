@@ -1,9 +1,14 @@
 """The extension points a method plugs into the generic PPO loop.
 
 A method is a config that lists batch transforms, hooks and a loss factory. The loop
-(``infodist.trainer``) knows nothing of any method: it wraps the collection policy with
-every hook, applies every batch transform before GAE, calls the hooks around each PPO
-update, and minimises whatever ``loss_*`` terms the loss module returns.
+(``infodist.trainer``) knows nothing of any method. Per PPO iteration it runs:
+
+    collect (policy wrapped by every hook; env with every hook's env transforms)
+    -> hook.on_collected -> batch transforms (config's, then hooks') -> GAE
+    -> hook.before_update -> PPO epochs on frames where ``train_mask`` holds
+    -> hook.after_update
+
+and minimises whatever ``loss_*`` terms the loss module returns.
 """
 
 from __future__ import annotations
@@ -49,9 +54,17 @@ class TrainingHook:
         """Return the module the collector acts with (a roll-in guide wraps the learner)."""
         return policy
 
+    def env_transforms(self) -> list[Transform]:
+        """Transforms appended to the training env (e.g. a roll-in that replaces actions)."""
+        return []
+
     def batch_transforms(self) -> list[Transform]:
         """Transforms applied to each collected batch before GAE (learned rewards)."""
         return []
+
+    def on_collected(self, batch: TensorDictBase, ctx: TrainContext) -> dict[str, float]:
+        """First thing after collection, before the batch transforms (e.g. refit a reward)."""
+        return {}
 
     def before_update(self, batch: TensorDictBase, ctx: TrainContext) -> dict[str, float]:
         """After GAE, before the PPO epochs; returns metrics to log."""

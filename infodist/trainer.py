@@ -20,7 +20,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 from torchrl.collectors import Collector
-from torchrl.envs import Transform
+from torchrl.envs import Compose, Transform, TransformedEnv
 
 from infodist.checkpoint import (
     CHECKPOINT_NAME,
@@ -42,7 +42,9 @@ from infodist.vector_env import NUM_ACTIONS, MiniGridVecEnv
 SUMMARY_NAME = "summary.json"
 logging.getLogger("torchrl").setLevel(logging.WARNING)
 #: Config keys that may change between a run and its resume (budgets and logging only).
-RESUMABLE_KEYS = ("total_frames", "logger", "progress", "eval", "checkpoint", "run_dir")
+RESUMABLE_KEYS = (
+    "total_frames", "logger", "progress", "eval", "checkpoint", "run_dir", "cache_dir"
+)
 
 
 @dataclass
@@ -223,6 +225,9 @@ class Trainer:
         env = MiniGridVecEnv(
             cfg.env.name, cfg.num_envs, cfg.num_workers, cfg.env.full_obs, seed=self._env_seed()
         )
+        env_transforms = [t for hook in self.method.hooks for t in hook.env_transforms()]
+        if env_transforms:
+            env = TransformedEnv(env, Compose(*env_transforms))
         policy = self.model.get_policy_operator()
         for hook in self.method.hooks:
             policy = hook.wrap_policy(policy, self.ctx)
@@ -301,11 +306,13 @@ class Trainer:
 
     def _iteration(self, batch: TensorDictBase, buffer) -> dict[str, Any]:
         """One PPO iteration on a collected [num_envs, num_steps] batch."""
+        row: dict[str, Any] = {}
+        for hook in self.method.hooks:
+            row.update(hook.on_collected(batch, self.ctx))
         for transform in self.method.batch_transforms:
             batch = transform(batch)
         with torch.no_grad():
             self.gae(batch)
-        row: dict[str, Any] = {}
         for hook in self.method.hooks:
             row.update(hook.before_update(batch, self.ctx))
         row.update(ppo_update(trainable_frames(batch), self.loss_module, self.optimizer,

@@ -1,0 +1,58 @@
+"""Content-addressed cache of finished training stages, shared between jobs.
+
+A stage is identified by the parts of its config that change its result; concurrent jobs
+(a Hydra sweep over six targets) take a file lock, so each source run or teacher is
+trained once, and a job killed mid-stage leaves a resumable checkpoint for the next one.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+from filelock import FileLock
+from omegaconf import DictConfig, OmegaConf
+
+from infodist.trainer import SUMMARY_NAME, Trainer, comparable_config
+
+CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
+
+
+def stage_key(cfg: DictConfig) -> str:
+    """Stable hash of everything that changes a stage's result (not budgets of logging)."""
+    payload = comparable_config(cfg)
+    payload["total_frames"] = int(cfg.total_frames)
+    blob = json.dumps(payload, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def stage_dir(cfg: DictConfig, kind: str) -> Path:
+    return Path(cfg.cache_dir) / kind / f"{cfg.method.name}-{cfg.env.name}-seed{cfg.seed}-{stage_key(cfg)}"
+
+
+def cached_stage(cfg: DictConfig, kind: str) -> Path:
+    """Run (or resume, or reuse) the stage ``cfg`` describes; returns its run directory."""
+    run_dir = stage_dir(cfg, kind)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    with FileLock(str(run_dir / ".lock")):
+        if not (run_dir / SUMMARY_NAME).exists():
+            stage_cfg = OmegaConf.merge(cfg, {"run_dir": str(run_dir), "progress": False})
+            Trainer(stage_cfg).train()
+    return run_dir
+
+
+def with_method(cfg: DictConfig, method: str, **overrides) -> DictConfig:
+    """``cfg`` with its method group swapped for ``conf/method/<method>.yaml``."""
+    method_cfg = OmegaConf.load(CONF_DIR / "method" / f"{method}.yaml")
+    merged = OmegaConf.merge(cfg, overrides)
+    OmegaConf.update(merged, "method", method_cfg, merge=False)
+    return merged
+
+
+def cached_teacher(cfg: DictConfig, frames: int, env: DictConfig | None = None) -> Path:
+    """Checkpoint of a plain-PPO ("sparse") agent on ``env`` (default: ``cfg.env``)."""
+    teacher_cfg = with_method(cfg, "sparse", total_frames=int(frames))
+    if env is not None:
+        OmegaConf.update(teacher_cfg, "env", env, merge=False)
+    return cached_stage(teacher_cfg, "teachers") / "checkpoint.pt"

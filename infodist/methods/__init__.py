@@ -1,0 +1,1 @@
+"""Method hooks: the parts of a method that act around the generic PPO loop."""

@@ -1,0 +1,1 @@
+"""TorchRL loss modules the methods compose (PPO + InFeR auxiliary, ITER distillation)."""

@@ -1,0 +1,1 @@
+"""TorchRL Transforms the methods compose (learned rewards, roll-ins, reward noise)."""
