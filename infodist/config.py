@@ -43,6 +43,7 @@ class TrainConfig(PPOConfig):
     num_workers: int = 1  # env worker processes (1 = step envs in the training process)
     torch_threads: int = 0  # intra-op threads for the learner; 0 = one per core, at most 2
     device: str = "cpu"
+    fast_rollout: bool = True  # numpy collection loop; False = TorchRL's Collector (same data)
     progress: bool = True  # tqdm bar on stderr
     run_dir: str = "."  # filled in by Hydra with the job's output directory
     cache_dir: str = "cache"  # finished teachers / source stages shared between jobs

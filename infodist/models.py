@@ -70,3 +70,12 @@ def make_actor_critic(obs_shape: tuple[int, int, int], num_actions: int) -> Acto
         TensorDictModule(critic_mlp[2:], in_keys=[FEATURES_KEY], out_keys=[VALUE_KEY]),
     )
     return ActorValueOperator(common, policy, value)
+
+
+def policy_networks(model: ActorValueOperator) -> tuple[nn.Module, nn.Module]:
+    """The plain ``nn.Module`` encoder and actor head, for loops that skip TensorDicts."""
+    found: dict[str, nn.Module] = {}
+    for module in model.modules():
+        if isinstance(module, TensorDictModule) and len(module.out_keys) == 1:
+            found.setdefault(module.out_keys[0], module.module)
+    return found[EMBED_KEY], found[LOGITS_KEY]

@@ -12,6 +12,11 @@ from torchrl.modules import ActorValueOperator
 from torchrl.objectives import ClipPPOLoss, LossModule
 from torchrl.objectives.value import GAE
 
+from infodist.models import EMBED_KEY, FEATURES_KEY, LOGITS_KEY
+
+#: Network outputs stored at collection time; the loss recomputes them with gradients.
+COLLECTION_ONLY_KEYS = (EMBED_KEY, LOGITS_KEY, FEATURES_KEY)
+
 
 @dataclass
 class PPOConfig:
@@ -32,10 +37,17 @@ class PPOConfig:
 
 
 def make_ppo_loss(model: ActorValueOperator, ppo: PPOConfig) -> ClipPPOLoss:
-    """torch-ac's PPO objective: clipped surrogate, clipped L2 value loss, entropy bonus."""
+    """torch-ac's PPO objective: clipped surrogate, clipped L2 value loss, entropy bonus.
+
+    The critic here is the value *head*: ClipPPOLoss evaluates the actor first, which writes
+    the shared encoder's ``embedding`` into the minibatch, and the head reads it, so the
+    encoder runs once per minibatch instead of twice (a third less update time; the losses
+    are identical and the gradients equal up to float summation order). ``ppo_update``
+    drops any stored ``embedding`` first, so a stale one can never be read.
+    """
     loss = ClipPPOLoss(
         actor_network=model.get_policy_operator(),
-        critic_network=model.get_value_operator(),
+        critic_network=model.get_value_head(),
         clip_epsilon=ppo.clip_epsilon,
         entropy_coeff=ppo.entropy_coef,
         critic_coeff=ppo.value_coef,
@@ -81,7 +93,7 @@ def ppo_update(
 ) -> dict[str, float]:
     """``cfg.epochs`` passes of minibatch SGD on one collected batch; returns mean metrics."""
     buffer.empty()
-    buffer.extend(batch.reshape(-1))
+    buffer.extend(batch.reshape(-1).exclude(*COLLECTION_ONLY_KEYS))
     sums: dict[str, float] = defaultdict(float)
     count = 0
     params = [p for group in optimizer.param_groups for p in group["params"]]

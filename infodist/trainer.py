@@ -37,6 +37,7 @@ from infodist.metrics import ExperimentLogger
 from infodist.models import make_actor_critic
 from infodist.policy import GreedyPolicy
 from infodist.ppo import make_gae, make_minibatch_buffer, ppo_update
+from infodist.rollout import FastRollout
 from infodist.vector_env import NUM_ACTIONS, MiniGridVecEnv
 
 SUMMARY_NAME = "summary.json"
@@ -217,25 +218,29 @@ class Trainer:
         seq = np.random.SeedSequence([int(self.cfg.seed), self.ctx.updates])
         return int(seq.generate_state(1, dtype=np.uint32)[0])
 
-    def make_collector(self) -> Collector:
+    def make_collector(self) -> Collector | FastRollout:
+        """TorchRL's Collector, or the equivalent fast loop when no hook changes collection."""
         cfg = self.cfg
         frames_per_batch = cfg.num_envs * cfg.num_steps
         remaining = cfg.total_frames - self.ctx.frames
-        batches = -(-remaining // frames_per_batch)
+        total = -(-remaining // frames_per_batch) * frames_per_batch
         env = MiniGridVecEnv(
             cfg.env.name, cfg.num_envs, cfg.num_workers, cfg.env.full_obs, seed=self._env_seed()
         )
         env_transforms = [t for hook in self.method.hooks for t in hook.env_transforms()]
-        if env_transforms:
-            env = TransformedEnv(env, Compose(*env_transforms))
-        policy = self.model.get_policy_operator()
+        base_policy = self.model.get_policy_operator()
+        policy = base_policy
         for hook in self.method.hooks:
             policy = hook.wrap_policy(policy, self.ctx)
+        if cfg.fast_rollout and not env_transforms and policy is base_policy:
+            return FastRollout(env, self.model, frames_per_batch, total)
+        if env_transforms:
+            env = TransformedEnv(env, Compose(*env_transforms))
         return Collector(
             env,
             policy,
             frames_per_batch=frames_per_batch,
-            total_frames=batches * frames_per_batch,
+            total_frames=total,
             auto_register_policy_transforms=False,
         )
 

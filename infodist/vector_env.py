@@ -82,6 +82,10 @@ class MiniGridVecEnv(EnvBase):
         )
         self.action_spec = Categorical(NUM_ACTIONS, shape=n, dtype=torch.int64)
         self.reward_spec = Unbounded(shape=n + (1,), dtype=torch.float32)
+        flag = Categorical(2, shape=n + (1,), dtype=torch.bool)
+        self.full_done_spec = Composite(
+            done=flag.clone(), terminated=flag.clone(), truncated=flag.clone(), shape=n
+        )
 
     # -- EnvBase API -------------------------------------------------------------------------
     def _set_seed(self, seed: int | None) -> None:
@@ -91,6 +95,20 @@ class MiniGridVecEnv(EnvBase):
         mask = None
         if tensordict is not None and "_reset" in tensordict.keys():
             mask = tensordict.get("_reset").reshape(self.num_envs).numpy().copy()
+        return self._to_td(self.reset_arrays(mask))
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        return self._to_td(self.step_arrays(tensordict.get("action").numpy()))
+
+    def _to_td(self, arrays: dict[str, np.ndarray]) -> TensorDict:
+        return TensorDict(
+            {key: torch.from_numpy(value) for key, value in arrays.items()},
+            batch_size=self.batch_size,
+        )
+
+    # -- numpy API (the fast rollout path uses these directly) ------------------------------
+    def reset_arrays(self, mask: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """Reset all envs, or those where ``mask`` holds; returns the observation arrays."""
         seeds = self._pending_seeds
         self._pending_seeds = None
         if mask is None or mask.all():
@@ -100,33 +118,28 @@ class MiniGridVecEnv(EnvBase):
             obs, _ = self._vec.reset(seed=seeds, options={"reset_mask": mask})
         self._return[mask] = 0.0
         self._length[mask] = 0
-        return self._observation_td(obs, np.zeros(self.num_envs, dtype=bool))
+        return self._observation_arrays(obs, np.zeros(self.num_envs, dtype=bool))
 
-    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        actions = tensordict.get("action").numpy()
+    def step_arrays(self, actions: np.ndarray) -> dict[str, np.ndarray]:
+        """Step every env; returns observation, reward and [N, 1] flag arrays."""
         obs, reward, terminated, truncated, _ = self._vec.step(actions)
         reward = reward.astype(np.float32)
         self._return += reward
         self._length += 1
-        success = terminated & (reward > 0)
-        out = self._observation_td(obs, success)
-        done = terminated | truncated
-        out.set("reward", torch.from_numpy(reward).unsqueeze(-1))
-        out.set("terminated", torch.from_numpy(terminated.copy()).unsqueeze(-1))
-        out.set("truncated", torch.from_numpy(truncated.copy()).unsqueeze(-1))
-        out.set("done", torch.from_numpy(done).unsqueeze(-1))
+        out = self._observation_arrays(obs, terminated & (reward > 0))
+        out["reward"] = reward[:, None]
+        out["terminated"] = terminated[:, None].copy()
+        out["truncated"] = truncated[:, None].copy()
+        out["done"] = (terminated | truncated)[:, None]
         return out
 
-    def _observation_td(self, obs: np.ndarray, success: np.ndarray) -> TensorDict:
-        return TensorDict(
-            {
-                "observation": torch.from_numpy(np.array(obs, dtype=np.uint8, copy=True)),
-                "success": torch.from_numpy(success.copy()).unsqueeze(-1),
-                "episode_return": torch.from_numpy(self._return.copy()).unsqueeze(-1),
-                "episode_length": torch.from_numpy(self._length.copy()).unsqueeze(-1),
-            },
-            batch_size=self.batch_size,
-        )
+    def _observation_arrays(self, obs: np.ndarray, success: np.ndarray) -> dict[str, np.ndarray]:
+        return {
+            "observation": np.array(obs, dtype=np.uint8, copy=True),
+            "success": success[:, None].copy(),
+            "episode_return": self._return[:, None].copy(),
+            "episode_length": self._length[:, None].copy(),
+        }
 
     def close(self, *, raise_if_closed: bool = True) -> None:
         self._vec.close()

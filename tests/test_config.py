@@ -15,7 +15,7 @@ ENVS = sorted(p.stem for p in (CONF_DIR / "env").glob("*.yaml"))
 
 def test_config_groups_cover_the_suite():
     assert "sparse" in METHODS
-    assert set(ENVS) == set(ENV_NAMES)
+    assert set(ENVS) == {*ENV_NAMES, "multiroom_n1"}
 
 
 @pytest.mark.parametrize("method", METHODS)

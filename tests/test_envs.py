@@ -13,7 +13,7 @@ from minigrid.core.world_object import Ball, Box, Key
 
 from infodist.envs import ENV_NAMES, GYM_IDS, UnknownEnvError, make_env
 from infodist.envs.layout import exit_door_front, interior_cells
-from infodist.envs.oracle import shortest_path_cells
+from infodist.envs.oracle import shortest_actions, shortest_path_cells
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf" / "env"
 SEEDS = range(50)
@@ -39,7 +39,7 @@ def cells_of(env: gym.Env, obj_type: str) -> list[tuple[int, int]]:
 
 def test_names_ids_and_registration() -> None:
     assert len(ENV_NAMES) == 7 and ENV_NAMES[0] == "multiroom_n2"
-    assert set(GYM_IDS) == set(ENV_NAMES)
+    assert set(GYM_IDS) == {*ENV_NAMES, "multiroom_n1"}  # + the 1-room sanity task
     assert GYM_IDS["multiroom_n2"] == "InfODist-MultiRoom-N2-v0"
     assert GYM_IDS["multiroom_lava"] == "InfODist-MultiRoom-Lava-v0"
     for gym_id in GYM_IDS.values():
@@ -84,6 +84,7 @@ def test_spaces(name: str, full_obs: bool) -> None:
     assert env.observation_space == gym.spaces.Box(0, 255, shape, np.uint8)
     assert env.action_space == gym.spaces.Discrete(7)
     obs, _ = env.reset(seed=0)
+    env.action_space.seed(0)
     for _ in range(5):
         assert isinstance(obs, np.ndarray) and obs.dtype == np.uint8 and obs.shape == shape
         assert env.observation_space.contains(obs)
@@ -134,7 +135,7 @@ def test_n3_lava_is_off_the_shortest_path() -> None:
         lava_env.reset(seed=seed)
         plain.reset(seed=seed)
         assert not set(cells_of(lava_env, "lava")) & set(shortest_path_cells(plain))
-        assert len(shortest_path_cells(lava_env)) == len(shortest_path_cells(plain))
+        assert len(shortest_actions(lava_env)) == len(shortest_actions(plain))
 
 
 @pytest.mark.parametrize("name", ["multiroom_key", "multiroom_box"])

@@ -54,9 +54,11 @@ class MultiRoomTask(MultiRoomEnv):
                 return
         raise RuntimeError(f"{type(self).__name__}: no solvable layout in {MAX_LAYOUT_TRIES} draws")
 
-    def reset(self, **kwargs: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
         self._codes = None  # a new layout: re-encode the whole grid on the first observation
-        return super().reset(**kwargs)
+        return super().reset(seed=seed, options=options)
 
     def step(self, action: int) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
         # Pickup, drop and toggle act on the cell in front; no action changes any other cell.

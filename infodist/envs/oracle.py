@@ -57,11 +57,7 @@ class _Problem:
     contents: list[int]  # object index -> index of the object inside it, or -1
     start: State
     goal: int
-
-    @property
-    def deltas(self) -> tuple[int, int, int, int]:
-        """Flat-index offsets of minigrid's directions 0..3 (right, down, left, up)."""
-        return (1, self.width, -1, -self.width)
+    deltas: tuple[int, int, int, int]  # flat-index steps of directions 0..3 (right, down, ...)
 
 
 def _build_problem(env: Any) -> _Problem:
@@ -109,8 +105,9 @@ def _build_problem(env: Any) -> _Problem:
         raise NoPlanError("the grid has no goal")
     x, y = u.agent_pos
     start = (int(y) * width + int(x), int(u.agent_dir), tuple(door_states), tuple(locs))
+    deltas = (1, width, -1, -width)
     return _Problem(
-        width, kinds, door_of, door_colors, obj_types, obj_colors, contents, start, goal
+        width, kinds, door_of, door_colors, obj_types, obj_colors, contents, start, goal, deltas
     )
 
 

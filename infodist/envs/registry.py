@@ -77,10 +77,21 @@ _SPECS = (
     ),
 )
 
-SPECS: dict[str, EnvSpec] = {spec.name: spec for spec in _SPECS}
-ENV_NAMES: tuple[str, ...] = tuple(SPECS)
-GYM_IDS: dict[str, str] = {spec.name: spec.gym_id for spec in _SPECS}
-_NAME_OF_ID = {spec.gym_id: spec.name for spec in _SPECS}
+#: Not part of the curriculum: a one-room task small enough for PPO smoke tests.
+_SANITY_SPECS = (
+    EnvSpec(
+        "multiroom_n1",
+        "InfODist-MultiRoom-N1-v0",
+        "multiroom:MultiRoomTask",
+        1,
+        "sanity check: one room on the 13x13 grid, horizon 20",
+    ),
+)
+
+ENV_NAMES: tuple[str, ...] = tuple(spec.name for spec in _SPECS)
+SPECS: dict[str, EnvSpec] = {spec.name: spec for spec in (*_SPECS, *_SANITY_SPECS)}
+GYM_IDS: dict[str, str] = {spec.name: spec.gym_id for spec in SPECS.values()}
+_NAME_OF_ID = {spec.gym_id: spec.name for spec in SPECS.values()}
 
 
 class UnknownEnvError(ConfigError):
@@ -88,7 +99,7 @@ class UnknownEnvError(ConfigError):
 
 
 def _register() -> None:
-    for spec in _SPECS:
+    for spec in SPECS.values():
         if spec.gym_id not in gym.registry:
             gym.register(
                 id=spec.gym_id,

@@ -1,0 +1,89 @@
+"""The fast collection path: TorchRL ``Collector`` semantics without per-step TensorDicts.
+
+The Collector builds, validates and moves a TensorDict for every env step; with MiniGrid
+envs that simulate a step in tens of microseconds that bookkeeping costs more than the
+environment. This loop steps the env's numpy API, runs the policy networks on plain
+tensors, writes into preallocated [num_envs, num_steps] buffers and wraps them in one
+TensorDict per batch. It draws from torch's RNG exactly as the Collector's policy does,
+so both paths give the same batch for the same seed (``tests/test_rollout.py``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+
+from infodist.models import policy_networks
+from infodist.vector_env import MiniGridVecEnv
+
+#: Per-step keys of the env's observation arrays, stored at the root and under "next".
+OBS_KEYS = ("observation", "success", "episode_return", "episode_length")
+FLAG_KEYS = ("done", "terminated", "truncated")
+
+
+class FastRollout:
+    """Iterate over ``[num_envs, steps]`` batches until ``total_frames`` are collected."""
+
+    def __init__(
+        self,
+        env: MiniGridVecEnv,
+        model,
+        frames_per_batch: int,
+        total_frames: int,
+    ) -> None:
+        self.env = env
+        self.encoder, self.actor_head = policy_networks(model)
+        self.steps = frames_per_batch // env.num_envs
+        self.total_frames = total_frames
+        self._current = env.reset_arrays()
+
+    def __iter__(self) -> Iterator[TensorDict]:
+        collected = 0
+        while collected < self.total_frames:
+            batch = self.rollout()
+            collected += batch.numel()
+            yield batch
+
+    @torch.no_grad()
+    def rollout(self) -> TensorDict:
+        n, steps = self.env.num_envs, self.steps
+        root = {k: np.empty((n, steps, *v.shape[1:]), v.dtype) for k, v in self._current.items()}
+        nxt: dict[str, np.ndarray] = {}
+        actions = torch.empty(n, steps, dtype=torch.int64)
+        log_probs = torch.empty(n, steps)
+        for t in range(steps):
+            for key, value in self._current.items():
+                root[key][:, t] = value
+            logits = self.actor_head(self.encoder(torch.from_numpy(self._current["observation"])))
+            dist = torch.distributions.Categorical(logits=logits)
+            action = dist.sample()
+            actions[:, t] = action
+            log_probs[:, t] = dist.log_prob(action)
+            out = self.env.step_arrays(action.numpy())
+            if not nxt:
+                nxt = {k: np.empty((n, steps, *v.shape[1:]), v.dtype) for k, v in out.items()}
+            for key, value in out.items():
+                nxt[key][:, t] = value
+            done = out["done"][:, 0]
+            self._current = {key: out[key] for key in OBS_KEYS}
+            if done.any():
+                fresh = self.env.reset_arrays(done)
+                for key in OBS_KEYS:
+                    self._current[key] = np.where(
+                        done.reshape(-1, *[1] * (fresh[key].ndim - 1)), fresh[key], out[key]
+                    )
+        batch = {key: torch.from_numpy(value) for key, value in root.items()}
+        for key in FLAG_KEYS:
+            batch[key] = torch.zeros(n, steps, 1, dtype=torch.bool)
+        batch["action"] = actions
+        batch["action_log_prob"] = log_probs
+        batch["next"] = TensorDict(
+            {key: torch.from_numpy(value) for key, value in nxt.items()}, batch_size=[n, steps]
+        )
+        return TensorDict(batch, batch_size=[n, steps])
+
+    def shutdown(self) -> None:
+        self.env.close()

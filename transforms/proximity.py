@@ -1,0 +1,175 @@
+"""InfODist's informative reward as two composable TorchRL transforms over one proximity ensemble.
+
+``ProximityReward`` replaces the reward with the progress ``f(s') - f(s)``; ``UncertaintyPenalty``
+then subtracts ``lambda * U(s')``. Together they are the paper's
+``R = f(s_{t+1}) - f(s_t) - lambda * U(s_{t+1})`` (section 3.2); with ``lam=0`` the penalty is the
+identity, so the plain difference reward is ``ProximityReward`` alone.
+
+Both work in two places:
+
+* on a collected batch (``transform(batch)``, root ``observation`` and ``("next", ...)``), which is
+  how training uses them: the ensemble is refit every iteration, so rewards computed inside the env
+  while collecting would be stale (TorchRL's RND example does the same);
+* inside a ``TransformedEnv`` (``_step``/``_reset``), with their keys registered in the specs.
+
+Terminal steps: ``s'`` is always the real terminal observation (TorchRL keeps it under
+``("next", "observation")``; the next root observation is the reset one), and it is scored like
+any other state, with no special case. For a success that is the goal state, which the expert
+data label with proximity 1, so reaching the goal earns ``f(goal) - f(s) ~ 1 - delta``; for a
+truncation or lava it is the last state reached, which failed trajectories push to 0. This is
+goal_prox's default ``pf_reward_type='nofinal'`` (no extra terminal bonus). The env's
+termination flags are untouched, so GAE still stops at the goal and bootstraps on truncation; the
+env's own reward is kept under ``env_reward`` for logging only.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.utils import NestedKey
+from torchrl.data import Composite, Unbounded
+from torchrl.envs import Transform
+
+from infodist.proximity import ProximityEnsemble
+
+OBS_KEY = "observation"
+REWARD_KEY = "reward"
+ENV_REWARD_KEY = "env_reward"
+PROXIMITY_KEY = "proximity"
+UNCERTAINTY_KEY = "proximity_uncertainty"
+
+
+class _EnsembleReward(Transform):
+    """Shared plumbing: read ``s`` and ``s'``, write the next step's entries, add spec keys."""
+
+    def __init__(
+        self,
+        ensemble: ProximityEnsemble,
+        observation_key: NestedKey = OBS_KEY,
+        reward_key: NestedKey = REWARD_KEY,
+        out_keys: list[NestedKey] | None = None,
+    ) -> None:
+        super().__init__(in_keys=[observation_key], out_keys=[reward_key, *(out_keys or [])])
+        self.ensemble = ensemble
+        self.observation_key = observation_key
+        self.reward_key = reward_key
+
+    @torch.no_grad()
+    def _predictions(self, obs: torch.Tensor) -> torch.Tensor:
+        """[K, ...] raw member predictions for [..., H, W, C] observations."""
+        return self.ensemble(obs)
+
+    def _write(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> None:
+        raise NotImplementedError
+
+    def _state_entries(self, obs: torch.Tensor) -> dict[NestedKey, torch.Tensor]:
+        """Per-state entries this transform records (also written at reset)."""
+        return {}
+
+    # -- on a collected batch -------------------------------------------------------------
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Rewrite the rewards of a collected ``[num_envs, steps]`` batch in place.
+
+        Only the ``("next", ...)`` entries are written: the root copies an env carries over
+        from the previous step (and computes at reset) would cost another ensemble pass and
+        are read by nothing in training.
+        """
+        self._write(tensordict, tensordict.get("next"))
+        return tensordict
+
+    # -- inside an env ----------------------------------------------------------------------
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase):
+        self._write(tensordict, next_tensordict)
+        return next_tensordict
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase):
+        for key, value in self._state_entries(tensordict_reset.get(self.observation_key)).items():
+            tensordict_reset.set(key, value)
+        return tensordict_reset
+
+    def _record_keys(self) -> list[NestedKey]:
+        return list(self.out_keys[1:])
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        for key in self._record_keys():
+            observation_spec[key] = Unbounded(
+                shape=(*observation_spec.shape, 1),
+                dtype=torch.float32,
+                device=observation_spec.device,
+            )
+        return observation_spec
+
+    def transform_reward_spec(self, reward_spec):
+        """The reward keeps its key, shape and dtype; a learned reward has no fixed bounds."""
+        if isinstance(reward_spec, Composite):
+            old = reward_spec[self.reward_key]
+            reward_spec[self.reward_key] = Unbounded(
+                shape=old.shape, dtype=old.dtype, device=old.device
+            )
+            return reward_spec
+        return Unbounded(shape=reward_spec.shape, dtype=reward_spec.dtype, device=reward_spec.device)
+
+
+class ProximityReward(_EnsembleReward):
+    """``reward <- f(s') - f(s)``; the env's reward moves to ``env_reward``, ``f(s)`` to
+    ``proximity``."""
+
+    def __init__(
+        self,
+        ensemble: ProximityEnsemble,
+        observation_key: NestedKey = OBS_KEY,
+        reward_key: NestedKey = REWARD_KEY,
+        env_reward_key: NestedKey = ENV_REWARD_KEY,
+        proximity_key: NestedKey = PROXIMITY_KEY,
+    ) -> None:
+        super().__init__(ensemble, observation_key, reward_key, [env_reward_key, proximity_key])
+        self.env_reward_key = env_reward_key
+        self.proximity_key = proximity_key
+
+    def _write(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> None:
+        obs = tensordict.get(self.observation_key)
+        next_obs = next_tensordict.get(self.observation_key)
+        # One ensemble pass over s and s' together.
+        both = ProximityEnsemble.proximity_of(self._predictions(torch.cat([obs, next_obs])))
+        f_s, f_next = both[: len(obs)], both[len(obs) :]
+        reward = next_tensordict.get(self.reward_key)
+        next_tensordict.set(self.env_reward_key, reward)
+        next_tensordict.set(self.reward_key, (f_next - f_s).reshape(reward.shape).to(reward.dtype))
+        next_tensordict.set(self.proximity_key, f_next.unsqueeze(-1))
+
+    def _state_entries(self, obs: torch.Tensor) -> dict[NestedKey, torch.Tensor]:
+        return {self.proximity_key: self.ensemble.proximity(obs).unsqueeze(-1)}
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase):
+        tensordict_reset = super()._reset(tensordict, tensordict_reset)
+        shape = (*tensordict_reset.batch_size, 1)
+        tensordict_reset.set(self.env_reward_key, torch.zeros(shape))
+        return tensordict_reset
+
+
+class UncertaintyPenalty(_EnsembleReward):
+    """``reward <- reward - lam * U(s')``; ``U(s)`` is recorded as ``proximity_uncertainty``."""
+
+    def __init__(
+        self,
+        ensemble: ProximityEnsemble,
+        lam: float = 0.01,
+        observation_key: NestedKey = OBS_KEY,
+        reward_key: NestedKey = REWARD_KEY,
+        uncertainty_key: NestedKey = UNCERTAINTY_KEY,
+    ) -> None:
+        super().__init__(ensemble, observation_key, reward_key, [uncertainty_key])
+        self.lam = float(lam)
+        self.uncertainty_key = uncertainty_key
+
+    def _write(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> None:
+        uncertainty = ProximityEnsemble.uncertainty_of(
+            self._predictions(next_tensordict.get(self.observation_key))
+        )
+        reward = next_tensordict.get(self.reward_key)
+        penalty = (self.lam * uncertainty).reshape(reward.shape).to(reward.dtype)
+        next_tensordict.set(self.reward_key, reward - penalty)
+        next_tensordict.set(self.uncertainty_key, uncertainty.unsqueeze(-1))
+
+    def _state_entries(self, obs: torch.Tensor) -> dict[NestedKey, torch.Tensor]:
+        return {self.uncertainty_key: self.ensemble.uncertainty(obs).unsqueeze(-1)}
