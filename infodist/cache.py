@@ -20,7 +20,7 @@ CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 
 
 def stage_key(cfg: DictConfig) -> str:
-    """Stable hash of everything that changes a stage's result (not budgets of logging)."""
+    """Stable hash of everything that changes a stage's result (not logging or I/O paths)."""
     payload = comparable_config(cfg)
     payload["total_frames"] = int(cfg.total_frames)
     blob = json.dumps(payload, sort_keys=True, default=str)
@@ -28,7 +28,11 @@ def stage_key(cfg: DictConfig) -> str:
 
 
 def stage_dir(cfg: DictConfig, kind: str) -> Path:
-    return Path(cfg.cache_dir) / kind / f"{cfg.method.name}-{cfg.env.name}-seed{cfg.seed}-{stage_key(cfg)}"
+    return (
+        Path(cfg.cache_dir)
+        / kind
+        / f"{cfg.method.name}-{cfg.env.name}-seed{cfg.seed}-{stage_key(cfg)}"
+    )
 
 
 def cached_stage(cfg: DictConfig, kind: str) -> Path:

@@ -25,6 +25,32 @@ class EvalConfig:
     every_frames: int = 20_480  # periodic greedy evaluation; 0 disables it
     num_envs: int = 20  # envs stepped in lockstep while evaluating
     success_threshold: float = 0.9  # summary reports the first frame count reaching it
+    at_start: bool = False  # also evaluate before the first update (transfer runs do)
+
+
+@dataclass
+class AnalysisConfig:
+    """The paper's Figure 5 measurements, logged to metrics.csv while training."""
+
+    visitation: bool = False  # count visits to a random off-path cell of room 0 per episode
+    feature_rank_every: int = 0  # frames between feature-rank measurements; 0 = off
+    feature_rank_states: int = 1024  # fixed expert states the rank is measured on
+    expert_env: str = "multiroom_n2"  # the vanilla-RL expert (sparse PPO) providing them
+    expert_frames: int = 200_000
+    expert_seed: int = 0  # one expert for every method and seed: same inputs for all
+
+
+@dataclass
+class CurriculumConfig:
+    """Source stage on ``source`` for ``source_seeds`` seeds, best seed -> plain PPO."""
+
+    source: str = "multiroom_n2"
+    source_seeds: int = 3
+    source_frames: int = 200_000  # budget of each source run
+    transfer_frames: int = 300_000  # budget of the transfer run on the target
+    eval_every: int = 20_480  # greedy evaluation period during transfer
+    source_analysis: bool = True  # log feature rank and visitation in source stages
+    analysis_every: int = 20_480  # feature-rank period in source stages
 
 
 @dataclass
@@ -41,18 +67,25 @@ class TrainConfig(PPOConfig):
     num_envs: int = 16  # envs stepped in lockstep per collection step
     num_steps: int = 128  # rollout length per env per PPO iteration
     num_workers: int = 1  # env worker processes (1 = step envs in the training process)
-    torch_threads: int = 0  # intra-op threads for the learner; 0 = one per core, at most 2
+    torch_threads: int = 1  # intra-op threads; 0 = one per core (2 threads gain ~7% on an idle
+    # 2-core machine but slow down 10x when another job shares the cores, as in sweeps)
     device: str = "cpu"
     fast_rollout: bool = True  # numpy collection loop; False = TorchRL's Collector (same data)
     progress: bool = True  # tqdm bar on stderr
     run_dir: str = "."  # filled in by Hydra with the job's output directory
     cache_dir: str = "cache"  # finished teachers / source stages shared between jobs
     init_from: str | None = None  # checkpoint whose model weights initialise this stage
+    stage: str = "all"  # source | transfer | all (for a target env; see infodist/curriculum.py)
     eval: EvalConfig = field(default_factory=EvalConfig)
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
+    analysis: AnalysisConfig = field(default_factory=AnalysisConfig)
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     method: Any = MISSING
     env: Any = MISSING
     logger: Any = MISSING
+
+
+STAGES = ("source", "transfer", "all")
 
 
 def register_schema() -> None:
@@ -98,8 +131,29 @@ def validate(cfg: DictConfig) -> None:
         cfg.checkpoint.every_updates,
         "a positive integer",
     )
-    _require(cfg.device == "cpu" or cfg.device.startswith("cuda"), "device", cfg.device,
-             "'cpu' or 'cuda[:N]'")
+    _require(cfg.stage in STAGES, "stage", cfg.stage, f"one of {', '.join(STAGES)}")
+    _require(
+        cfg.curriculum.source_seeds > 0,
+        "curriculum.source_seeds",
+        cfg.curriculum.source_seeds,
+        "a positive integer",
+    )
+    for key in ("source_frames", "transfer_frames"):
+        _require(
+            cfg.curriculum[key] > 0, f"curriculum.{key}", cfg.curriculum[key], "a positive integer"
+        )
+    _require(
+        cfg.analysis.feature_rank_every >= 0,
+        "analysis.feature_rank_every",
+        cfg.analysis.feature_rank_every,
+        ">= 0 (0 = off)",
+    )
+    _require(
+        cfg.device == "cpu" or cfg.device.startswith("cuda"),
+        "device",
+        cfg.device,
+        "'cpu' or 'cuda[:N]'",
+    )
 
 
 CONF_DIR = Path(__file__).resolve().parent.parent / "conf"

@@ -162,7 +162,8 @@ def load_or_collect(path: Path, collect: Callable[[], TensorDict]) -> TensorDict
 
 
 def demonstrations_path(
-    directory: Path, demonstrator: str, mode: str, count: int, seed: int
+    directory: Path, env_name: str, demonstrator: str, mode: str, count: int, seed: int
 ) -> Path:
-    name = f"demos-{demonstrator}" + (f"-{mode}" if demonstrator == "teacher" else "")
-    return Path(directory) / f"{name}-n{count}-seed{seed}.pt"
+    """``demos-<env>-<teacher-greedy|teacher-sample|oracle>-n<count>-seed<seed>.pt``."""
+    source = f"teacher-{mode}" if demonstrator == "teacher" else demonstrator
+    return Path(directory) / f"demos-{env_name}-{source}-n{count}-seed{seed}.pt"

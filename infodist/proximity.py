@@ -96,7 +96,9 @@ class ProximityEnsemble(nn.Module):
         return self.uncertainty_of(self(obs))
 
 
-def ensemble_mse(ensemble: ProximityEnsemble, obs: torch.Tensor, targets: torch.Tensor):
+def ensemble_mse(
+    ensemble: ProximityEnsemble, obs: torch.Tensor, targets: torch.Tensor
+) -> torch.Tensor:
     """Plain MSE of every member against the same targets, averaged over members and states."""
     predictions = ensemble(obs)
     return F.mse_loss(predictions, targets.expand_as(predictions))

@@ -19,8 +19,6 @@ from tensordict import TensorDict
 from infodist.models import policy_networks
 from infodist.vector_env import MiniGridVecEnv
 
-#: Per-step keys of the env's observation arrays, stored at the root and under "next".
-OBS_KEYS = ("observation", "success", "episode_return", "episode_length")
 FLAG_KEYS = ("done", "terminated", "truncated")
 
 
@@ -39,6 +37,8 @@ class FastRollout:
         self.steps = frames_per_batch // env.num_envs
         self.total_frames = total_frames
         self._current = env.reset_arrays()
+        #: Per-step keys of the env's observation arrays, stored at the root and in "next".
+        self.obs_keys = tuple(self._current)
 
     def __iter__(self) -> Iterator[TensorDict]:
         collected = 0
@@ -68,10 +68,10 @@ class FastRollout:
             for key, value in out.items():
                 nxt[key][:, t] = value
             done = out["done"][:, 0]
-            self._current = {key: out[key] for key in OBS_KEYS}
+            self._current = {key: out[key] for key in self.obs_keys}
             if done.any():
                 fresh = self.env.reset_arrays(done)
-                for key in OBS_KEYS:
+                for key in self.obs_keys:
                     self._current[key] = np.where(
                         done.reshape(-1, *[1] * (fresh[key].ndim - 1)), fresh[key], out[key]
                     )
@@ -80,10 +80,9 @@ class FastRollout:
             batch[key] = torch.zeros(n, steps, 1, dtype=torch.bool)
         batch["action"] = actions
         batch["action_log_prob"] = log_probs
-        batch["next"] = TensorDict(
-            {key: torch.from_numpy(value) for key, value in nxt.items()}, batch_size=[n, steps]
-        )
-        return TensorDict(batch, batch_size=[n, steps])
+        batch["next"] = {key: torch.from_numpy(value) for key, value in nxt.items()}
+        # The Collector marks the time dim; GAE and other value estimators look for it.
+        return TensorDict(batch, batch_size=[n, steps], names=[None, "time"])
 
     def shutdown(self) -> None:
         self.env.close()

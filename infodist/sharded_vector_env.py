@@ -9,6 +9,7 @@ resets done envs with ``options={"reset_mask": ...}`` as with ``SyncVectorEnv``.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 from collections.abc import Callable, Sequence
 from multiprocessing.connection import Connection
@@ -17,6 +18,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
 
 def _shared_array(ctx, shape: tuple[int, ...], dtype: np.dtype):
     raw = ctx.RawArray("b", int(np.prod(shape)) * np.dtype(dtype).itemsize)
@@ -34,6 +36,7 @@ def _worker(
     lo: int,
     hi: int,
     buffers: dict[str, Any],
+    info_keys: tuple[str, ...],
 ) -> None:
     """Serve ``step``/``reset`` commands for envs ``lo:hi`` until ``close``."""
     vec = SyncVectorEnv(list(env_fns), copy=False, autoreset_mode=AutoresetMode.DISABLED)
@@ -42,10 +45,12 @@ def _worker(
         while True:
             cmd, payload = conn.recv()
             if cmd == "step":
-                obs, reward, terminated, truncated, _ = vec.step(views["action"])
+                obs, reward, terminated, truncated, info = vec.step(views["action"])
                 views["reward"][:] = reward
                 views["terminated"][:] = terminated
                 views["truncated"][:] = truncated
+                for key in info_keys:
+                    views[f"info/{key}"][:] = info[key]
             elif cmd == "reset":
                 seeds, mask = payload
                 options = None if mask is None else {"reset_mask": mask}
@@ -69,6 +74,7 @@ class ShardedVectorEnv(gym.vector.VectorEnv):
         env_fns: Sequence[Callable[[], gym.Env]],
         num_workers: int,
         context: str | None = None,
+        info_keys: tuple[str, ...] = (),
     ) -> None:
         self.num_envs = len(env_fns)
         probe = env_fns[0]()
@@ -92,7 +98,9 @@ class ShardedVectorEnv(gym.vector.VectorEnv):
             "reward": _shared_array(ctx, (n,), np.float64),
             "terminated": _shared_array(ctx, (n,), np.bool_),
             "truncated": _shared_array(ctx, (n,), np.bool_),
+            **{f"info/{key}": _shared_array(ctx, (n,), np.int64) for key in info_keys},
         }
+        self._info_keys = info_keys
         self._views = {key: _view(spec) for key, spec in self._buffers.items()}
         bounds = np.linspace(0, n, num_workers + 1).astype(int)
         self._shards = [(int(lo), int(hi)) for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
@@ -102,7 +110,7 @@ class ShardedVectorEnv(gym.vector.VectorEnv):
             parent, child = ctx.Pipe()
             proc = ctx.Process(
                 target=_worker,
-                args=(child, env_fns[lo:hi], lo, hi, self._buffers),
+                args=(child, env_fns[lo:hi], lo, hi, self._buffers, info_keys),
                 daemon=True,
             )
             proc.start()
@@ -144,17 +152,15 @@ class ShardedVectorEnv(gym.vector.VectorEnv):
             v["reward"].copy(),
             v["terminated"].copy(),
             v["truncated"].copy(),
-            {},
+            {key: v[f"info/{key}"].copy() for key in self._info_keys},
         )
 
     def close(self, **kwargs) -> None:
         if self.closed:
             return
         for conn in self._conns:
-            try:
+            with contextlib.suppress(BrokenPipeError, OSError):
                 conn.send(("close", None))
-            except (BrokenPipeError, OSError):
-                pass
         for proc in self._procs:
             proc.join(timeout=5)
             if proc.is_alive():

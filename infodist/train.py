@@ -25,9 +25,9 @@ register_schema()
 
 def run(cfg: DictConfig) -> dict:
     """Run the job a composed config describes and return its summary."""
-    from infodist.trainer import Trainer
+    from infodist.curriculum import run_curriculum
 
-    return Trainer(cfg).train()
+    return run_curriculum(cfg)
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
@@ -39,8 +39,9 @@ def main(cfg: DictConfig) -> float | None:
         sys.exit(2)
     print(
         "summary: "
-        + ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
-                    for k, v in summary.items()),
+        + ", ".join(
+            f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in summary.items()
+        ),
         flush=True,
     )
     return summary.get("final_success")

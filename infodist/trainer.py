@@ -44,7 +44,15 @@ SUMMARY_NAME = "summary.json"
 logging.getLogger("torchrl").setLevel(logging.WARNING)
 #: Config keys that may change between a run and its resume (budgets and logging only).
 RESUMABLE_KEYS = (
-    "total_frames", "logger", "progress", "eval", "checkpoint", "run_dir", "cache_dir"
+    "total_frames",
+    "logger",
+    "progress",
+    "eval",
+    "checkpoint",
+    "run_dir",
+    "cache_dir",
+    "curriculum",
+    "stage",
 )
 
 
@@ -57,7 +65,9 @@ class Method:
 
 
 def make_method(cfg: DictConfig) -> Method:
-    hooks = [instantiate(h) for h in cfg.method.get("hooks", [])]
+    from infodist.analysis.setup import analysis_hooks
+
+    hooks = [instantiate(h) for h in cfg.method.get("hooks", [])] + analysis_hooks(cfg)
     transforms = [instantiate(t) for t in cfg.method.get("batch_transforms", [])]
     for hook in hooks:
         transforms.extend(hook.batch_transforms())
@@ -116,7 +126,7 @@ def batch_metrics(batch: TensorDictBase) -> dict[str, float]:
 
 
 def trainable_frames(batch: TensorDictBase) -> TensorDictBase:
-    if TRAIN_MASK_KEY in batch.keys():
+    if TRAIN_MASK_KEY in batch:
         return batch[batch.get(TRAIN_MASK_KEY)]
     return batch
 
@@ -124,9 +134,10 @@ def trainable_frames(batch: TensorDictBase) -> TensorDictBase:
 class Trainer:
     """A resumable PPO stage writing ``metrics.csv``, ``checkpoint.pt``, ``summary.json``."""
 
-    def __init__(self, cfg: DictConfig) -> None:
+    def __init__(self, cfg: DictConfig, summary_extra: dict[str, Any] | None = None) -> None:
         validate(cfg)
         self.cfg = cfg
+        self.summary_extra = summary_extra or {}
         self.run_dir = Path(cfg.run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.ckpt_path = self.run_dir / CHECKPOINT_NAME
@@ -225,7 +236,12 @@ class Trainer:
         remaining = cfg.total_frames - self.ctx.frames
         total = -(-remaining // frames_per_batch) * frames_per_batch
         env = MiniGridVecEnv(
-            cfg.env.name, cfg.num_envs, cfg.num_workers, cfg.env.full_obs, seed=self._env_seed()
+            cfg.env.name,
+            cfg.num_envs,
+            cfg.num_workers,
+            cfg.env.full_obs,
+            seed=self._env_seed(),
+            track_visits=cfg.analysis.visitation,
         )
         env_transforms = [t for hook in self.method.hooks for t in hook.env_transforms()]
         base_policy = self.model.get_policy_operator()
@@ -258,6 +274,10 @@ class Trainer:
         progress = self._progress_bar()
         collector = None
         try:
+            if cfg.eval.at_start and self.ctx.updates == 0:
+                row = {"update": 0, "frames": 0}
+                self._record_eval(row)
+                logger.log({**row, "time/wall": time.perf_counter() - wall_start})
             if self.ctx.frames < cfg.total_frames:
                 collector = self.make_collector()
                 tick = time.perf_counter()
@@ -284,6 +304,7 @@ class Trainer:
                 "method": cfg.method.name,
                 "env": cfg.env.name,
                 "seed": int(cfg.seed),
+                "stage": "single",
                 "frames": self.ctx.frames,
                 "updates": self.ctx.updates,
                 "wall_time_s": time.perf_counter() - wall_start,
@@ -297,6 +318,7 @@ class Trainer:
                 "success_threshold": cfg.eval.success_threshold,
                 "resumed": self.resumed,
                 "torch_threads": self.threads,
+                **self.summary_extra,
             }
             tmp = summary_path.with_name(f".{SUMMARY_NAME}.tmp")
             tmp.write_text(json.dumps(summary, indent=2))
@@ -320,8 +342,9 @@ class Trainer:
             self.gae(batch)
         for hook in self.method.hooks:
             row.update(hook.before_update(batch, self.ctx))
-        row.update(ppo_update(trainable_frames(batch), self.loss_module, self.optimizer,
-                              buffer, self.ppo))
+        row.update(
+            ppo_update(trainable_frames(batch), self.loss_module, self.optimizer, buffer, self.ppo)
+        )
         self.ctx.frames += batch.numel()
         self.ctx.updates += 1
         for hook in self.method.hooks:

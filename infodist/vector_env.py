@@ -20,6 +20,8 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from infodist.analysis.visitation import INFO_KEY as VISITS_KEY
+from infodist.analysis.visitation import OffPathVisitCounter
 from infodist.envs import make_env
 
 #: Number of MiniGrid actions (left, right, forward, pickup, drop, toggle, done).
@@ -32,18 +34,29 @@ def worker_seeds(seed: int, num_envs: int) -> list[int]:
     return [int(child.generate_state(1, dtype=np.uint32)[0]) for child in children]
 
 
+def make_counted_env(env_name: str, full_obs: bool = False) -> gym.Env:
+    """An env that also reports visits to an off-path cell (``info["offpath_visits"]``)."""
+    return OffPathVisitCounter(make_env(env_name, full_obs=full_obs))
+
+
 def make_gym_vector_env(
-    env_name: str, num_envs: int, num_workers: int = 1, full_obs: bool = False
+    env_name: str,
+    num_envs: int,
+    num_workers: int = 1,
+    full_obs: bool = False,
+    track_visits: bool = False,
 ) -> gym.vector.VectorEnv:
     """A gymnasium vector env with autoreset disabled (TorchRL resets done envs itself)."""
+    factory = make_counted_env if track_visits else make_env
     fns: list[Callable[[], gym.Env]] = [
-        partial(make_env, env_name, full_obs=full_obs) for _ in range(num_envs)
+        partial(factory, env_name, full_obs=full_obs) for _ in range(num_envs)
     ]
     if num_workers <= 1:
         return SyncVectorEnv(fns, copy=False, autoreset_mode=AutoresetMode.DISABLED)
     from infodist.sharded_vector_env import ShardedVectorEnv
 
-    return ShardedVectorEnv(fns, num_workers=num_workers)
+    info_keys = (VISITS_KEY,) if track_visits else ()
+    return ShardedVectorEnv(fns, num_workers=num_workers, info_keys=info_keys)
 
 
 class MiniGridVecEnv(EnvBase):
@@ -51,7 +64,8 @@ class MiniGridVecEnv(EnvBase):
 
     Keys: ``observation`` (uint8 image), ``action`` (int64 index), and in ``next``:
     ``reward``, ``done``/``terminated``/``truncated``, plus ``success``,
-    ``episode_return`` and ``episode_length`` (running values; final at ``done``).
+    ``episode_return`` and ``episode_length`` (running values; final at ``done``), and
+    with ``track_visits`` the running ``offpath_visits`` count of the Fig. 5a analysis.
     """
 
     _batch_locked = True
@@ -63,11 +77,14 @@ class MiniGridVecEnv(EnvBase):
         num_workers: int = 1,
         full_obs: bool = False,
         seed: int = 0,
+        track_visits: bool = False,
     ) -> None:
         super().__init__(batch_size=torch.Size([num_envs]), device="cpu")
         self.env_name = env_name
         self.num_envs = num_envs
-        self._vec = make_gym_vector_env(env_name, num_envs, num_workers, full_obs)
+        self.track_visits = track_visits
+        self._vec = make_gym_vector_env(env_name, num_envs, num_workers, full_obs, track_visits)
+        self._visits = np.zeros(num_envs, dtype=np.int64)
         obs_shape = self._vec.single_observation_space.shape
         self._return = np.zeros(num_envs, dtype=np.float32)
         self._length = np.zeros(num_envs, dtype=np.int64)
@@ -80,6 +97,8 @@ class MiniGridVecEnv(EnvBase):
             episode_length=Unbounded(shape=n + (1,), dtype=torch.int64),
             shape=n,
         )
+        if track_visits:
+            self.observation_spec[VISITS_KEY] = Unbounded(shape=n + (1,), dtype=torch.int64)
         self.action_spec = Categorical(NUM_ACTIONS, shape=n, dtype=torch.int64)
         self.reward_spec = Unbounded(shape=n + (1,), dtype=torch.float32)
         flag = Categorical(2, shape=n + (1,), dtype=torch.bool)
@@ -93,7 +112,7 @@ class MiniGridVecEnv(EnvBase):
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         mask = None
-        if tensordict is not None and "_reset" in tensordict.keys():
+        if tensordict is not None and "_reset" in tensordict:
             mask = tensordict.get("_reset").reshape(self.num_envs).numpy().copy()
         return self._to_td(self.reset_arrays(mask))
 
@@ -118,11 +137,14 @@ class MiniGridVecEnv(EnvBase):
             obs, _ = self._vec.reset(seed=seeds, options={"reset_mask": mask})
         self._return[mask] = 0.0
         self._length[mask] = 0
+        self._visits[mask] = 0
         return self._observation_arrays(obs, np.zeros(self.num_envs, dtype=bool))
 
     def step_arrays(self, actions: np.ndarray) -> dict[str, np.ndarray]:
         """Step every env; returns observation, reward and [N, 1] flag arrays."""
-        obs, reward, terminated, truncated, _ = self._vec.step(actions)
+        obs, reward, terminated, truncated, info = self._vec.step(actions)
+        if self.track_visits:
+            self._visits[:] = info[VISITS_KEY]
         reward = reward.astype(np.float32)
         self._return += reward
         self._length += 1
@@ -134,12 +156,15 @@ class MiniGridVecEnv(EnvBase):
         return out
 
     def _observation_arrays(self, obs: np.ndarray, success: np.ndarray) -> dict[str, np.ndarray]:
-        return {
+        arrays = {
             "observation": np.array(obs, dtype=np.uint8, copy=True),
             "success": success[:, None].copy(),
             "episode_return": self._return[:, None].copy(),
             "episode_length": self._length[:, None].copy(),
         }
+        if self.track_visits:
+            arrays[VISITS_KEY] = self._visits[:, None].copy()
+        return arrays
 
     def close(self, *, raise_if_closed: bool = True) -> None:
         self._vec.close()

@@ -41,7 +41,7 @@ def test_shared_encoder_loss_matches_two_pass_loss():
     )
     reference.set_keys(sample_log_prob="action_log_prob")
     out_fast, out_ref = fast(minibatch()), reference(minibatch())
-    for key in out_ref.keys():
+    for key in out_ref:
         torch.testing.assert_close(out_fast[key], out_ref[key])
     params = list(model.parameters())
     grads_fast = torch.autograd.grad(loss_total(out_fast), params)
@@ -51,6 +51,7 @@ def test_shared_encoder_loss_matches_two_pass_loss():
 
 
 def test_loss_total_sums_only_loss_terms():
-    out = TensorDict({"loss_a": torch.tensor(1.0), "loss_b": torch.tensor(2.0),
-                      "entropy": torch.tensor(5.0)}, [])
+    out = TensorDict(
+        {"loss_a": torch.tensor(1.0), "loss_b": torch.tensor(2.0), "entropy": torch.tensor(5.0)}, []
+    )
     assert float(loss_total(out)) == 3.0

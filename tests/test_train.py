@@ -65,20 +65,32 @@ def test_outputs_and_evaluation_round_trip(make_cfg, tmp_path):
     for key in ("frames", "wall_time_s", "fps", "final_success", "frames_to_threshold"):
         assert key in summary
     header = read_metrics(run_dir)[0].keys()
-    for key in ("frames", "time/wall", "time/fps", "ppo/loss_objective", "ppo/loss_critic",
-                "ppo/loss_entropy", "ppo/entropy", "ppo/kl_approx", "ppo/explained_variance"):
+    for key in (
+        "frames",
+        "time/wall",
+        "time/fps",
+        "ppo/loss_objective",
+        "ppo/loss_critic",
+        "ppo/loss_entropy",
+        "ppo/entropy",
+        "ppo/kl_approx",
+        "ppo/explained_variance",
+    ):
         assert key in header
 
     policy = load_policy(run_dir / CHECKPOINT_NAME)
     obs = np.random.default_rng(0).integers(0, 11, size=(5, 7, 7, 3), dtype=np.uint8)
     actions = policy.act(obs)
     assert actions.shape == (5,) and actions.dtype == np.int64
-    assert ((0 <= actions) & (actions < 7)).all()
+    assert ((actions >= 0) & (actions < 7)).all()
     assert policy.features(obs).shape == (5, 64)
 
     result = run_module(
-        "infodist.evaluate", f"checkpoint={run_dir / CHECKPOINT_NAME}", "env=multiroom_n2",
-        "episodes=6", "seed=3",
+        "infodist.evaluate",
+        f"checkpoint={run_dir / CHECKPOINT_NAME}",
+        "env=multiroom_n2",
+        "episodes=6",
+        "seed=3",
     )
     assert result.returncode == 0, result.stderr
     line = json.loads(result.stdout.strip().splitlines()[-1])
@@ -102,9 +114,17 @@ def test_kill_and_rerun_resumes_from_last_checkpoint(tmp_path):
     """SIGKILL mid-run, rerun the same command: it continues, losing < 1 checkpoint interval."""
     run_dir = tmp_path / "run"
     args = [
-        "num_envs=4", "num_steps=32", "minibatch_size=64", "epochs=1", "total_frames=12800",
-        "eval.every_frames=0", "eval.episodes=4", "checkpoint.every_updates=5",
-        "torch_threads=1", "progress=false", f"hydra.run.dir={run_dir}",
+        "num_envs=4",
+        "num_steps=32",
+        "minibatch_size=64",
+        "epochs=1",
+        "total_frames=12800",
+        "eval.every_frames=0",
+        "eval.episodes=4",
+        "checkpoint.every_updates=5",
+        "torch_threads=1",
+        "progress=false",
+        f"hydra.run.dir={run_dir}",
     ]
     cmd = [sys.executable, "-m", "infodist.train", *args]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -12,14 +12,19 @@ Both work in two places:
   while collecting would be stale (TorchRL's RND example does the same);
 * inside a ``TransformedEnv`` (``_step``/``_reset``), with their keys registered in the specs.
 
-Terminal steps: ``s'`` is always the real terminal observation (TorchRL keeps it under
-``("next", "observation")``; the next root observation is the reset one), and it is scored like
-any other state, with no special case. For a success that is the goal state, which the expert
-data label with proximity 1, so reaching the goal earns ``f(goal) - f(s) ~ 1 - delta``; for a
-truncation or lava it is the last state reached, which failed trajectories push to 0. This is
-goal_prox's default ``pf_reward_type='nofinal'`` (no extra terminal bonus). The env's
-termination flags are untouched, so GAE still stops at the goal and bootstraps on truncation; the
-env's own reward is kept under ``env_reward`` for logging only.
+Terminal steps: ``s'`` is the real terminal observation (TorchRL keeps it under
+``("next", "observation")``; the next root observation is the reset one). A step the env flags as
+a success (``("next", "success")``) reached the goal, whose proximity is 1 by definition (the
+last target of every successful trajectory), so ``f(s')`` is set to ``goal_proximity=1`` there
+instead of predicted: in the 7x7 egocentric view the agent standing on the goal hides it, so the
+goal state looks like any cell of the last room and the ensemble scores it *lower* than the state
+in front of the goal (measured: 0.28 vs 0.36 after 200k frames), which made the final step a
+penalty and taught the student to stop short of the goal. This uses only the goal-termination
+condition the paper assumes access to (section 3.2), not the env's reward. ``goal_proximity=None``
+scores the goal state like any other (goal_prox's ``pf_reward_type='nofinal'``). Failed terminal
+steps (lava, truncation) always use the prediction. The env's termination flags are untouched, so
+GAE still stops at the goal and bootstraps on truncation; the env's own reward is kept under
+``env_reward`` for logging only.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ from infodist.proximity import ProximityEnsemble
 
 OBS_KEY = "observation"
 REWARD_KEY = "reward"
+SUCCESS_KEY = "success"
 ENV_REWARD_KEY = "env_reward"
 PROXIMITY_KEY = "proximity"
 UNCERTAINTY_KEY = "proximity_uncertainty"
@@ -107,24 +113,30 @@ class _EnsembleReward(Transform):
                 shape=old.shape, dtype=old.dtype, device=old.device
             )
             return reward_spec
-        return Unbounded(shape=reward_spec.shape, dtype=reward_spec.dtype, device=reward_spec.device)
+        return Unbounded(
+            shape=reward_spec.shape, dtype=reward_spec.dtype, device=reward_spec.device
+        )
 
 
 class ProximityReward(_EnsembleReward):
-    """``reward <- f(s') - f(s)``; the env's reward moves to ``env_reward``, ``f(s)`` to
-    ``proximity``."""
+    """``reward <- f(s') - f(s)``; the env's reward moves to ``env_reward``, ``f(s')`` to
+    ``proximity``. ``f(s') = goal_proximity`` on steps flagged ``success`` (None: predicted)."""
 
     def __init__(
         self,
         ensemble: ProximityEnsemble,
+        goal_proximity: float | None = 1.0,
         observation_key: NestedKey = OBS_KEY,
         reward_key: NestedKey = REWARD_KEY,
         env_reward_key: NestedKey = ENV_REWARD_KEY,
         proximity_key: NestedKey = PROXIMITY_KEY,
+        success_key: NestedKey = SUCCESS_KEY,
     ) -> None:
         super().__init__(ensemble, observation_key, reward_key, [env_reward_key, proximity_key])
+        self.goal_proximity = goal_proximity
         self.env_reward_key = env_reward_key
         self.proximity_key = proximity_key
+        self.success_key = success_key
 
     def _write(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> None:
         obs = tensordict.get(self.observation_key)
@@ -132,6 +144,10 @@ class ProximityReward(_EnsembleReward):
         # One ensemble pass over s and s' together.
         both = ProximityEnsemble.proximity_of(self._predictions(torch.cat([obs, next_obs])))
         f_s, f_next = both[: len(obs)], both[len(obs) :]
+        success = next_tensordict.get(self.success_key, None)
+        if self.goal_proximity is not None and success is not None:
+            reached = success.reshape(f_next.shape)
+            f_next = torch.where(reached, torch.full_like(f_next, self.goal_proximity), f_next)
         reward = next_tensordict.get(self.reward_key)
         next_tensordict.set(self.env_reward_key, reward)
         next_tensordict.set(self.reward_key, (f_next - f_s).reshape(reward.shape).to(reward.dtype))

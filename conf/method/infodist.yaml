@@ -1,0 +1,65 @@
+# InfODist (paper section 3.2): a fresh PPO agent trained from scratch on the informative reward
+#   r = f(s') - f(s) - lam * U(s')
+# of a goal-proximity ensemble fitted to a teacher's successful episodes and refit online on the
+# student's successes (discounted targets) and failures (0). Numbers follow clvrai/goal_prox_il.
+# Override any of the top-level keys, e.g. method.delta=0.9 method.lam=0 method.demonstrator=oracle
+name: infodist
+source_stage: true
+
+# -- expert ------------------------------------------------------------------------------------
+teacher: null             # checkpoint.pt of the expert; null -> cached plain-PPO ("sparse") agent
+teacher_frames: 200000    # ... trained on this env and seed for this many frames (success ~0.97)
+demonstrator: teacher     # teacher | oracle (the exact BFS planner's shortest paths)
+demo_actions: greedy      # teacher's argmax (greedy) or sampled (sample) actions
+demo_count: 200           # successful episodes kept as expert data
+demo_max_episodes: null   # give up after this many attempts (null: 10 x demo_count)
+
+# -- proximity ensemble --------------------------------------------------------------------------
+delta: 0.95               # target of a state T-(t+1) steps before the goal: delta ** (T-(t+1))
+lam: 0.01                 # uncertainty penalty lambda * U(s'); 0 -> plain difference reward
+goal_proximity: 1.0       # f(s') on steps that reach the goal (null: the ensemble's prediction);
+                          # see transforms/proximity.py: the egocentric view hides the goal
+ensemble_size: 5          # K independent nets (encoder + Linear-64-Tanh-Linear-64-Tanh-Linear-1)
+proximity_lr: 0.001       # Adam
+pretrain_epochs: 5        # passes over the expert data before RL
+proximity_epochs: 1       # passes per PPO iteration over the fresh samples below
+proximity_samples: 128    # success and failure states drawn per PPO iteration (each)
+proximity_batch_size: 128 # minibatch (of each kind) for both pre-training and online updates
+buffer_size: 10000        # student success / failure states kept (FIFO, each)
+agent_success_fraction: 0.5  # share of the success samples from the student (rest: demos)
+min_failures: 128         # online updates start once the failure buffer holds this many states
+
+# Divide the reward by a running std of discounted returns (goal_prox's pf_reward_norm).
+# Default true, as in goal_prox: the raw progress reward is ~1-delta = 0.05 per step, small
+# against PPO's entropy bonus (0.01), and its scale drifts as f is refit; results/infodist_m1
+# has the measured comparison.
+reward_norm: true
+
+hooks:
+  - _target_: infodist.methods.infodist.InfODistHook
+    env_name: ${env.name}
+    full_obs: ${env.full_obs}
+    seed: ${seed}
+    gamma: ${gamma}
+    teacher: ${method.teacher}
+    teacher_frames: ${method.teacher_frames}
+    demonstrator: ${method.demonstrator}
+    demo_actions: ${method.demo_actions}
+    demo_count: ${method.demo_count}
+    demo_max_episodes: ${method.demo_max_episodes}
+    delta: ${method.delta}
+    lam: ${method.lam}
+    goal_proximity: ${method.goal_proximity}
+    ensemble_size: ${method.ensemble_size}
+    proximity_lr: ${method.proximity_lr}
+    pretrain_epochs: ${method.pretrain_epochs}
+    proximity_epochs: ${method.proximity_epochs}
+    proximity_samples: ${method.proximity_samples}
+    proximity_batch_size: ${method.proximity_batch_size}
+    buffer_size: ${method.buffer_size}
+    agent_success_fraction: ${method.agent_success_fraction}
+    min_failures: ${method.min_failures}
+    reward_norm: ${method.reward_norm}
+batch_transforms: []
+loss:
+  _target_: infodist.ppo.make_ppo_loss

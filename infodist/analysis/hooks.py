@@ -1,0 +1,74 @@
+"""Analysis hooks every method's source stage can log, whatever the method."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+
+from infodist.analysis.feature_rank import effective_rank, srank
+from infodist.analysis.visitation import INFO_KEY as VISITS_KEY
+from infodist.hooks import TrainContext, TrainingHook
+from infodist.models import FEATURES_KEY, OBS_KEY
+
+
+class VisitationHook(TrainingHook):
+    """Per-episode off-path visits (Fig. 5a): batch mean and running mean over episodes."""
+
+    def __init__(self) -> None:
+        self.total = 0.0
+        self.episodes = 0
+
+    def after_update(self, batch: TensorDictBase, ctx: TrainContext) -> dict[str, float]:
+        done = batch.get(("next", "done")).squeeze(-1)
+        if not done.any():
+            return {}
+        visits = batch.get(("next", VISITS_KEY)).squeeze(-1)[done].double()
+        self.total += float(visits.sum())
+        self.episodes += int(done.sum())
+        return {
+            "analysis/offpath_visits": float(visits.mean()),
+            "analysis/offpath_visits_running": self.total / self.episodes,
+        }
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"total": self.total, "episodes": self.episodes}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.total, self.episodes = state["total"], state["episodes"]
+
+
+class FeatureRankHook(TrainingHook):
+    """Effective rank and srank of the critic's penultimate features (Fig. 5b).
+
+    Measured on one fixed set of expert states before the first update and then every
+    ``every_frames``, so all methods and seeds are compared on the same inputs.
+    """
+
+    def __init__(self, states: torch.Tensor, every_frames: int, delta: float = 0.01) -> None:
+        self.states = states
+        self.every_frames = every_frames
+        self.delta = delta
+        self.next_frames = 0
+
+    @torch.no_grad()
+    def measure(self, ctx: TrainContext) -> dict[str, float]:
+        td = TensorDict({OBS_KEY: self.states}, batch_size=self.states.shape[:1])
+        features = ctx.model.get_value_operator()(td).get(FEATURES_KEY)
+        return {
+            "analysis/erank": effective_rank(features),
+            "analysis/srank": float(srank(features, self.delta)),
+        }
+
+    def before_update(self, batch: TensorDictBase, ctx: TrainContext) -> dict[str, float]:
+        if ctx.frames < self.next_frames:
+            return {}
+        self.next_frames = (ctx.frames // self.every_frames + 1) * self.every_frames
+        return self.measure(ctx)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"next_frames": self.next_frames}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.next_frames = state["next_frames"]

@@ -1,0 +1,101 @@
+"""The paper's experiment: source stage of a method, best seed, transfer with plain PPO.
+
+``python -m infodist.train method=M env=E``:
+- E is the source env (``curriculum.source``): one run of M, in the job dir.
+- E is a target: M's source stage on the source env for ``curriculum.source_seeds`` seeds
+  (cached and shared between jobs), the best seed (highest greedy source success, then
+  fewest frames to the threshold) is loaded into plain PPO on E for
+  ``curriculum.transfer_frames``, with greedy evaluation every ``curriculum.eval_every``.
+  ``method.source_stage: false`` (random) trains E from scratch. ``stage=source`` or
+  ``stage=transfer`` runs one half.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+from infodist.cache import CONF_DIR, cached_stage, stage_dir, with_method
+from infodist.errors import InfodistError
+from infodist.trainer import SUMMARY_NAME, Trainer
+
+
+def source_config(cfg: DictConfig, seed: int) -> DictConfig:
+    """Method M on the source env with ``seed``: the cacheable source stage."""
+    env = OmegaConf.load(CONF_DIR / "env" / f"{cfg.curriculum.source}.yaml")
+    env.full_obs = cfg.env.full_obs
+    source = OmegaConf.merge(cfg, {"seed": seed, "total_frames": cfg.curriculum.source_frames})
+    OmegaConf.update(source, "env", env, merge=False)
+    if cfg.curriculum.source_analysis:
+        OmegaConf.update(source, "analysis.visitation", True)
+        OmegaConf.update(source, "analysis.feature_rank_every", cfg.curriculum.analysis_every)
+    return source
+
+
+def best_source(summaries: list[dict[str, Any]]) -> dict[str, Any]:
+    """Highest greedy success, then fewest frames to the threshold, then lowest seed."""
+
+    def rank(summary: dict[str, Any]) -> tuple[float, float, int]:
+        frames = summary.get("frames_to_threshold")
+        return (-summary["final_success"], math.inf if frames is None else frames, summary["seed"])
+
+    return min(summaries, key=rank)
+
+
+def run_sources(cfg: DictConfig, train: bool) -> list[dict[str, Any]]:
+    """Summaries (with ``run_dir``) of every source seed; trains missing ones if ``train``."""
+    summaries = []
+    for seed in range(cfg.curriculum.source_seeds):
+        stage_cfg = source_config(cfg, seed)
+        run_dir = cached_stage(stage_cfg, "sources") if train else stage_dir(stage_cfg, "sources")
+        path = run_dir / SUMMARY_NAME
+        if not path.exists():
+            raise InfodistError(
+                f"stage=transfer needs the source stage of method={cfg.method.name} seed={seed} "
+                f"on {cfg.curriculum.source}, which is not in the cache ({run_dir}); run "
+                "stage=source (or stage=all) first"
+            )
+        summaries.append({**json.loads(path.read_text()), "run_dir": str(run_dir.resolve())})
+    return summaries
+
+
+def transfer_config(cfg: DictConfig, init_from: str | None) -> DictConfig:
+    """Plain PPO on the target env, initialised from the chosen source weights."""
+    return with_method(
+        cfg,
+        "sparse",
+        total_frames=cfg.curriculum.transfer_frames,
+        init_from=init_from,
+        eval={"every_frames": cfg.curriculum.eval_every, "at_start": True},
+        analysis={"visitation": False, "feature_rank_every": 0},
+    )
+
+
+def run_curriculum(cfg: DictConfig) -> dict[str, Any]:
+    if cfg.env.name == cfg.curriculum.source:
+        return Trainer(cfg).train()
+    run_dir = Path(cfg.run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    source: dict[str, Any] | None = None
+    if cfg.method.source_stage:
+        sources = run_sources(cfg, train=cfg.stage in ("source", "all"))
+        source = best_source(sources)
+        (run_dir / "sources.json").write_text(
+            json.dumps({"best": source, "all": sources}, indent=2)
+        )
+    if cfg.stage == "source":
+        return {"stage": "source", "method": cfg.method.name, "best_source": source}
+    extra = {
+        "method": cfg.method.name,
+        "stage": "transfer",
+        "source_env": cfg.curriculum.source if source else None,
+        "source_run": source["run_dir"] if source else None,
+        "source_seed": source["seed"] if source else None,
+        "source_success": source["final_success"] if source else None,
+    }
+    init_from = str(Path(source["run_dir"]) / "checkpoint.pt") if source else None
+    return Trainer(transfer_config(cfg, init_from), summary_extra=extra).train()

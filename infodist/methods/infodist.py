@@ -1,0 +1,310 @@
+"""InfODist (paper section 3.2): train a fresh agent on a learned informative reward.
+
+The reward is the progress ``f(s') - f(s) - lambda * U(s')`` of a goal-proximity ensemble
+(``infodist.proximity``) fitted to a teacher's successful episodes, and kept up to date online
+on the student's own states: successful ones regress to ``delta ** (T - (t + 1))``, failed ones
+to 0 (the paper's loss with student successes added, goal_prox's ``--pf-with-success``).
+The schedule is goal_prox's: pre-train on the expert data, then before each PPO update one
+proximity epoch on fresh samples, then recompute the batch's rewards with the refitted ensemble.
+
+The loop sees only ``TrainingHook`` calls and the batch transforms this hook hands out.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.envs import Transform
+
+from infodist.checkpoint import rng_state, set_rng_state
+from infodist.demonstrations import (
+    DEMONSTRATORS,
+    OracleDemonstrator,
+    TeacherDemonstrator,
+    collect_demonstrations,
+    demonstration_targets,
+    demonstrations_path,
+    load_or_collect,
+)
+from infodist.envs import make_env
+from infodist.episodes import EpisodeSplitter
+from infodist.errors import ConfigError
+from infodist.hooks import TrainContext, TrainingHook
+from infodist.proximity import (
+    ProximityEnsemble,
+    ensemble_mse,
+    failure_targets,
+    make_proximity_optimizer,
+    proximity_targets,
+)
+from infodist.state_buffer import StateBuffer
+from transforms.proximity import (
+    ENV_REWARD_KEY,
+    PROXIMITY_KEY,
+    UNCERTAINTY_KEY,
+    ProximityReward,
+    UncertaintyPenalty,
+)
+from transforms.return_normalization import ReturnNormalization
+
+#: Offsets of the hook's private seeds from ``cfg.seed`` (the student's streams stay untouched).
+ENSEMBLE_SEED, PRETRAIN_SEED = 1_000_003, 2_000_003
+
+
+def observation_shape(env_name: str, full_obs: bool) -> tuple[int, int, int]:
+    env = make_env(env_name, full_obs=full_obs)
+    shape = tuple(env.observation_space.shape)
+    env.close()
+    return shape  # type: ignore[return-value]
+
+
+class InfODistHook(TrainingHook):
+    """Owns the proximity ensemble, its optimiser, the demos and the success/failure buffers."""
+
+    def __init__(
+        self,
+        env_name: str,
+        full_obs: bool = False,
+        seed: int = 0,
+        teacher: str | None = None,
+        teacher_frames: int = 200_000,
+        demonstrator: str = "teacher",
+        demo_actions: str = "greedy",
+        demo_count: int = 200,
+        demo_max_episodes: int | None = None,
+        delta: float = 0.95,
+        lam: float = 0.01,
+        goal_proximity: float | None = 1.0,
+        ensemble_size: int = 5,
+        proximity_lr: float = 1e-3,
+        pretrain_epochs: int = 5,
+        proximity_epochs: int = 1,
+        proximity_samples: int = 128,
+        proximity_batch_size: int = 128,
+        buffer_size: int = 10_000,
+        agent_success_fraction: float = 0.5,
+        min_failures: int = 128,
+        reward_norm: bool = True,
+        gamma: float = 0.99,
+    ) -> None:
+        if demonstrator not in DEMONSTRATORS:
+            raise ConfigError(
+                f"invalid value method.demonstrator={demonstrator!r}: must be one of "
+                f"{', '.join(DEMONSTRATORS)}"
+            )
+        if not 0.0 <= agent_success_fraction <= 1.0:
+            raise ConfigError(
+                f"invalid value method.agent_success_fraction={agent_success_fraction!r}: "
+                "must be in [0, 1]"
+            )
+        proximity_targets(1, delta)  # validates delta
+        self.env_name, self.full_obs, self.seed = env_name, full_obs, int(seed)
+        self.teacher, self.teacher_frames = teacher, int(teacher_frames)
+        self.demonstrator, self.demo_actions = demonstrator, demo_actions
+        self.demo_count, self.demo_max_episodes = int(demo_count), demo_max_episodes
+        self.delta, self.lam = float(delta), float(lam)
+        self.goal_proximity = goal_proximity
+        self.pretrain_epochs, self.proximity_epochs = int(pretrain_epochs), int(proximity_epochs)
+        self.proximity_samples = int(proximity_samples)
+        self.proximity_batch_size = int(proximity_batch_size)
+        self.agent_success_fraction = float(agent_success_fraction)
+        self.min_failures = int(min_failures)
+
+        obs_shape = observation_shape(env_name, full_obs)
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(self.seed + ENSEMBLE_SEED)
+            self.ensemble = ProximityEnsemble(obs_shape, ensemble_size)
+        self.optimizer = make_proximity_optimizer(self.ensemble, proximity_lr)
+        self.success_buffer = StateBuffer(buffer_size, obs_shape)
+        self.failure_buffer = StateBuffer(buffer_size, obs_shape)
+        self.splitter = EpisodeSplitter()
+        self.normalizer = ReturnNormalization(gamma) if reward_norm else None
+        self.demos: TensorDict | None = None
+        self.demo_targets: torch.Tensor | None = None
+        self.pretrain_loss: float | None = None
+        self._restored = False
+
+    # -- TrainingHook ---------------------------------------------------------------------
+    def batch_transforms(self) -> list[Transform]:
+        """Progress reward, then uncertainty penalty, then (optionally) return normalisation."""
+        transforms: list[Transform] = [
+            ProximityReward(self.ensemble, goal_proximity=self.goal_proximity),
+            UncertaintyPenalty(self.ensemble, lam=self.lam),
+        ]
+        if self.normalizer is not None:
+            transforms.append(self.normalizer)
+        return transforms
+
+    def setup(self, ctx: TrainContext) -> None:
+        """Teacher -> demonstrations -> pre-trained ensemble (skipped when resumed).
+
+        Training a teacher re-seeds the global RNGs, so they are saved and restored: the
+        student's streams do not depend on whether the teacher was cached.
+        """
+        saved = rng_state()
+        try:
+            self.demos = self._load_demonstrations(ctx)
+            self.demo_targets = demonstration_targets(self.demos, self.delta)
+            if not self._restored:
+                torch.manual_seed(self.seed + PRETRAIN_SEED)
+                self.pretrain_loss = self.pretrain()
+        finally:
+            set_rng_state(saved)
+        self.splitter.reset()
+
+    def on_collected(self, batch: TensorDictBase, ctx: TrainContext) -> dict[str, float]:
+        self.add_episodes(batch)
+        metrics: dict[str, float] = {
+            "proximity/success_buffer": len(self.success_buffer),
+            "proximity/failure_buffer": len(self.failure_buffer),
+        }
+        if self.pretrain_loss is not None:
+            metrics["proximity/pretrain_loss"] = self.pretrain_loss
+            self.pretrain_loss = None
+        if len(self.failure_buffer) >= self.min_failures:
+            metrics.update(self.update_proximity())
+        return metrics
+
+    def before_update(self, batch: TensorDictBase, ctx: TrainContext) -> dict[str, float]:
+        """The informative reward the PPO update is about to train on."""
+        nxt = batch.get("next")
+        metrics = {"infodist/reward": float(nxt.get("reward").mean())}
+        for key, name in (
+            (ENV_REWARD_KEY, "env_reward"),
+            (PROXIMITY_KEY, "proximity"),
+            (UNCERTAINTY_KEY, "uncertainty"),
+        ):
+            value = nxt.get(key, None)
+            if value is not None:
+                metrics[f"infodist/{name}"] = float(value.mean())
+        return metrics
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "ensemble": self.ensemble.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "success_buffer": self.success_buffer.state_dict(),
+            "failure_buffer": self.failure_buffer.state_dict(),
+            "normalizer": None if self.normalizer is None else self.normalizer.state_dict(),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.ensemble.load_state_dict(state["ensemble"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.success_buffer.load_state_dict(state["success_buffer"])
+        self.failure_buffer.load_state_dict(state["failure_buffer"])
+        if self.normalizer is not None and state["normalizer"] is not None:
+            self.normalizer.load_state_dict(state["normalizer"])
+        self._restored = True
+
+    # -- expert data --------------------------------------------------------------------------
+    def _teacher_checkpoint(self, ctx: TrainContext) -> Path:
+        if self.teacher:
+            return Path(self.teacher)
+        from infodist.cache import cached_teacher  # imports the trainer: only when needed
+
+        return cached_teacher(ctx.cfg, self.teacher_frames)
+
+    def _load_demonstrations(self, ctx: TrainContext) -> TensorDict:
+        """Cached next to the teacher checkpoint (or under ``cache_dir/demos`` for the oracle)."""
+        if self.demonstrator == "oracle":
+            directory = Path(ctx.cfg.cache_dir) / "demos"
+            source = OracleDemonstrator()
+        else:
+            checkpoint = self._teacher_checkpoint(ctx)
+            directory = checkpoint.parent
+            source = TeacherDemonstrator(checkpoint, self.demo_actions, seed=self.seed)
+        path = demonstrations_path(
+            directory,
+            self.env_name,
+            self.demonstrator,
+            self.demo_actions,
+            self.demo_count,
+            self.seed,
+        )
+        return load_or_collect(
+            path,
+            lambda: collect_demonstrations(
+                source,
+                self.env_name,
+                self.demo_count,
+                self.seed,
+                self.full_obs,
+                self.demo_max_episodes,
+            ),
+        )
+
+    # -- proximity training -------------------------------------------------------------------
+    def _step(self, loss: torch.Tensor) -> None:
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self.optimizer.step()
+
+    def pretrain(self) -> float:
+        """``pretrain_epochs`` passes over the demonstrations; returns the last epoch's loss."""
+        assert self.demos is not None and self.demo_targets is not None
+        obs = self.demos.get("observation")
+        epoch_loss = float("nan")
+        for _ in range(self.pretrain_epochs):
+            order = torch.randperm(len(obs))
+            losses = []
+            for rows in order.split(self.proximity_batch_size):
+                loss = ensemble_mse(self.ensemble, obs[rows], self.demo_targets[rows])
+                self._step(loss)
+                losses.append(loss.item())
+            epoch_loss = sum(losses) / len(losses)
+        return epoch_loss
+
+    def add_episodes(self, batch: TensorDictBase) -> None:
+        """Finished student episodes: successes with discounted targets, failures with 0."""
+        for episode in self.splitter.split(batch):
+            length = len(episode.states)
+            if episode.success:
+                self.success_buffer.add(episode.states, proximity_targets(length, self.delta))
+            else:
+                self.failure_buffer.add(episode.states, failure_targets(length))
+
+    def sample_success(self, count: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Student successes and demonstrations mixed ``agent_success_fraction`` : rest.
+
+        Demonstrations fill whatever the student's buffer cannot (all of it at first).
+        """
+        assert self.demos is not None and self.demo_targets is not None
+        from_agent = min(round(count * self.agent_success_fraction), len(self.success_buffer))
+        agent_obs, agent_targets = self.success_buffer.sample(from_agent)
+        from_demos = count - len(agent_obs)
+        if from_demos <= len(self.demo_targets):
+            rows = torch.randperm(len(self.demo_targets))[:from_demos]
+        else:
+            rows = torch.randint(len(self.demo_targets), (from_demos,))
+        obs = torch.cat([agent_obs, self.demos.get("observation")[rows]])
+        return obs, torch.cat([agent_targets, self.demo_targets[rows]])
+
+    def update_proximity(self) -> dict[str, float]:
+        """One online round: fresh success and failure samples, ``proximity_epochs`` passes."""
+        success_obs, success_targets = self.sample_success(self.proximity_samples)
+        failure_obs, failure_targets_ = self.failure_buffer.sample(self.proximity_samples)
+        totals = {"loss": 0.0, "loss_success": 0.0, "loss_failure": 0.0}
+        steps = 0
+        for _ in range(self.proximity_epochs):
+            success_rows = torch.randperm(len(success_obs)).split(self.proximity_batch_size)
+            failure_rows = torch.randperm(len(failure_obs)).split(self.proximity_batch_size)
+            for s_rows, f_rows in zip(success_rows, failure_rows, strict=False):
+                success_loss = ensemble_mse(
+                    self.ensemble, success_obs[s_rows], success_targets[s_rows]
+                )
+                failure_loss = ensemble_mse(
+                    self.ensemble, failure_obs[f_rows], failure_targets_[f_rows]
+                )
+                self._step(success_loss + failure_loss)
+                totals["loss_success"] += success_loss.item()
+                totals["loss_failure"] += failure_loss.item()
+                totals["loss"] += success_loss.item() + failure_loss.item()
+                steps += 1
+        metrics = {f"proximity/{k}": v / max(steps, 1) for k, v in totals.items()}
+        metrics["proximity/f_success"] = float(self.ensemble.proximity(success_obs).mean())
+        metrics["proximity/f_failure"] = float(self.ensemble.proximity(failure_obs).mean())
+        return metrics

@@ -1,0 +1,70 @@
+"""JSRL ("Explore"): the hook that gives the training env its guide roll-in.
+
+The guide is a trained M1 policy: ``method.guide=PATH`` to a ``checkpoint.pt``, or, when
+unset, the plain-PPO ("sparse") agent of this seed that ``cached_teacher`` trains once and
+shares. Guide steps carry ``train_mask`` False, so PPO never sees them (GAE still runs over
+whole trajectories; a learner step's advantage only looks at later, learner, steps).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from tensordict import TensorDictBase
+from torchrl.envs import Transform
+
+from infodist.cache import cached_teacher
+from infodist.checkpoint import load_checkpoint, rng_state, set_rng_state
+from infodist.hooks import TRAIN_MASK_KEY, TrainContext, TrainingHook
+from infodist.policy import model_from_checkpoint
+from transforms.jump_start import GUIDE_STEP_KEY, JumpStartRollIn
+
+
+def guide_checkpoint(ctx: TrainContext, guide: str | None, guide_frames: int) -> Path:
+    """``guide`` if given, else the cached sparse teacher (global RNG streams untouched)."""
+    if guide:
+        return Path(guide)
+    state = rng_state()  # training a teacher in-process reseeds and draws from them
+    try:
+        return cached_teacher(ctx.cfg, guide_frames)
+    finally:
+        set_rng_state(state)
+
+
+class JumpStart(TrainingHook):
+    """Adds ``JumpStartRollIn`` to the training env and masks its guide steps out of PPO."""
+
+    def __init__(
+        self, max_horizon: int = 10, guide: str | None = None, guide_frames: int = 200_000
+    ):
+        self.roll_in = JumpStartRollIn(max_horizon)
+        self.guide = guide
+        self.guide_frames = int(guide_frames)
+
+    def setup(self, ctx: TrainContext) -> None:
+        if self.roll_in.max_horizon == 0:
+            return  # h = 0 throughout: plain PPO, no guide needed
+        path = guide_checkpoint(ctx, self.guide, self.guide_frames)
+        guide = model_from_checkpoint(load_checkpoint(path)).get_policy_operator()
+        guide.requires_grad_(False)
+        self.roll_in.guide = guide
+
+    def env_transforms(self) -> list[Transform]:
+        return [self.roll_in]
+
+    def on_collected(self, batch: TensorDictBase, ctx: TrainContext) -> dict[str, float]:
+        guided = batch.get(GUIDE_STEP_KEY).squeeze(-1)
+        batch.set(TRAIN_MASK_KEY, ~guided)
+        return {"jsrl/guide_frac": float(guided.float().mean())}
+
+    def after_update(self, batch: TensorDictBase, ctx: TrainContext) -> dict[str, float]:
+        return {"jsrl/horizon": self.roll_in.mean_horizon()}
+
+    def state_dict(self) -> dict[str, Any]:
+        horizon = self.roll_in.horizon
+        return {"horizon": None if horizon is None else horizon.clone()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        horizon = state["horizon"]
+        self.roll_in.horizon = None if horizon is None else horizon.clone()

@@ -1,0 +1,706 @@
+"""Figures and tables of a finished experiment: ``python -m infodist.report DIR [--out OUTDIR]``.
+
+``DIR`` is one run dir or a Hydra multirun dir (any depth). Runs are found by their
+``summary.json``; source runs also through the ``source_run`` paths of transfer runs (they
+live in the shared stage cache). ``OUTDIR`` (default ``DIR/report``) receives:
+
+* ``transfer.png`` (paper Fig. 4): greedy success vs transfer frames, a panel per target,
+  mean line and min-max envelope over transfer seeds per method;
+* ``visitation.png`` (Fig. 5a): off-path visits of a room-1 square during source training;
+* ``feature_rank.png`` (Fig. 5b): effective (and stable) rank of the value net's
+  penultimate layer during source training;
+* ``results.csv`` / ``results.md``: final success and normalised AUC per (method, target),
+  and per method the IQM over all (target, seed) scores with a stratified-bootstrap 95% CI.
+
+Only numpy, pandas and matplotlib (Agg): it runs anywhere the results were copied to.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from infodist.errors import InfodistError  # noqa: E402
+
+SUMMARY_NAME = "summary.json"
+METRICS_NAME = "metrics.csv"
+REPORT_DIRNAME = "report"
+
+#: Fixed legend/colour order (colours C0, C1, ... of matplotlib's default cycle).
+METHOD_ORDER = ("infodist", "explore", "distill", "sparse", "capacity", "random", "dense")
+#: The six M2 targets in the paper's order; others found are appended alphabetically.
+TARGET_ORDER = (
+    "multiroom_n3",
+    "multiroom_n3_lava",
+    "multiroom_lava",
+    "multiroom_key",
+    "multiroom_ball",
+    "multiroom_box",
+)
+SOURCE_ENV = "multiroom_n2"
+SOURCE_STAGES = ("source", "single")
+
+SUCCESS = "eval/success"
+VISITS = "analysis/offpath_visits_running"
+ERANK = "analysis/erank"
+SRANK = "analysis/srank"
+
+N_RESAMPLES = 2000
+BOOTSTRAP_SEED = 0
+CI_LEVEL = 0.95
+AGGREGATE_TARGET = "all"
+
+OUTPUT_NAMES = (
+    "transfer.png",
+    "visitation.png",
+    "feature_rank.png",
+    "results.csv",
+    "results.md",
+)
+CSV_COLUMNS = (
+    "method",
+    "target",
+    "n_targets",
+    "n_seeds",
+    "final_success_mean",
+    "final_success_min",
+    "final_success_max",
+    "auc_mean",
+    "auc_min",
+    "auc_max",
+    "final_success_iqm",
+    "final_success_iqm_ci_low",
+    "final_success_iqm_ci_high",
+    "auc_iqm",
+    "auc_iqm_ci_low",
+    "auc_iqm_ci_high",
+)
+
+
+class NoRunsError(InfodistError):
+    """DIR holds no readable run (no ``summary.json``)."""
+
+
+def note(message: str) -> None:
+    print(f"[report] {message}")
+
+
+# -- loading ------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Run:
+    """One run dir: its ``summary.json`` and its ``metrics.csv`` (empty frame if missing)."""
+
+    path: Path
+    summary: dict
+    metrics: pd.DataFrame
+
+    @property
+    def method(self) -> str:
+        return str(self.summary.get("method", "unknown"))
+
+    @property
+    def env(self) -> str:
+        return str(self.summary.get("env", "unknown"))
+
+    @property
+    def seed(self) -> int | str:
+        return self.summary.get("seed", "?")
+
+    @property
+    def stage(self) -> str:
+        # Summaries written before stages existed are plain one-stage runs.
+        return str(self.summary.get("stage", "single"))
+
+
+def find_summaries(root: Path) -> list[Path]:
+    """Every ``summary.json`` under ``root``, skipping earlier reports' ``report/`` dirs."""
+    found = []
+    for path in sorted(root.glob(f"**/{SUMMARY_NAME}")):
+        if REPORT_DIRNAME not in path.relative_to(root).parts[:-1]:
+            found.append(path)
+    return found
+
+
+def read_metrics(path: Path) -> pd.DataFrame:
+    """``metrics.csv`` as numbers (empty cells, e.g. rows without an evaluation, are NaN)."""
+    if not path.exists():
+        note(f"no {METRICS_NAME} in {path.parent}")
+        return pd.DataFrame()
+    try:
+        frame = pd.read_csv(path)
+    except (pd.errors.EmptyDataError, pd.errors.ParserError) as err:
+        note(f"unreadable {path}: {err}")
+        return pd.DataFrame()
+    return frame.apply(pd.to_numeric, errors="coerce")
+
+
+def load_run(run_dir: Path) -> Run | None:
+    """The run in ``run_dir``, or ``None`` (with a note) if its summary is missing or broken."""
+    try:
+        summary = json.loads((run_dir / SUMMARY_NAME).read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        note(f"skipping {run_dir}: cannot read {SUMMARY_NAME} ({err})")
+        return None
+    if not isinstance(summary, dict):
+        note(f"skipping {run_dir}: {SUMMARY_NAME} is not an object")
+        return None
+    return Run(run_dir.resolve(), summary, read_metrics(run_dir / METRICS_NAME))
+
+
+def load_runs(root: Path) -> list[Run]:
+    runs = (load_run(path.parent) for path in find_summaries(root))
+    return [run for run in runs if run is not None]
+
+
+def linked_source_runs(transfer: Iterable[Run]) -> list[Run]:
+    """The source runs whose weights transfer runs loaded (``source_run``; null for random)."""
+    runs = []
+    for path in sorted(
+        {str(r.summary["source_run"]) for r in transfer if r.summary.get("source_run")}
+    ):
+        if (Path(path) / SUMMARY_NAME).exists():
+            run = load_run(Path(path))
+            if run is not None:
+                runs.append(run)
+        else:
+            note(f"source run {path} not found (cache moved or deleted?)")
+    return runs
+
+
+def dedupe(runs: Iterable[Run]) -> list[Run]:
+    """First run per resolved path."""
+    seen: dict[Path, Run] = {}
+    for run in runs:
+        seen.setdefault(run.path, run)
+    return list(seen.values())
+
+
+def split_runs(runs: Sequence[Run]) -> tuple[list[Run], list[Run]]:
+    """(transfer runs, source-stage runs) found under DIR or through ``source_run``.
+
+    Single runs count as source runs only on a source env (M1), as in Figure 5.
+    """
+    transfer = [r for r in runs if r.stage == "transfer"]
+    source_envs = {SOURCE_ENV} | {
+        str(r.summary["source_env"]) for r in transfer if r.summary.get("source_env")
+    }
+    sources = []
+    for run in dedupe([*runs, *linked_source_runs(transfer)]):
+        if run.stage == "source" or (run.stage == "single" and run.env in source_envs):
+            sources.append(run)
+        elif run.stage != "transfer":
+            note(f"ignoring {run.stage} run on {run.env}: {run.path}")
+    return transfer, sources
+
+
+# -- scores -------------------------------------------------------------------------------
+def curve(metrics: pd.DataFrame, column: str) -> tuple[np.ndarray, np.ndarray]:
+    """(frames, values) of the rows where ``column`` was logged, sorted by frames."""
+    if column not in metrics or "frames" not in metrics:
+        return np.empty(0), np.empty(0)
+    rows = metrics[["frames", column]].dropna().sort_values("frames")
+    return rows["frames"].to_numpy(float), rows[column].to_numpy(float)
+
+
+def final_success(run: Run) -> float:
+    """Last logged greedy evaluation; the summary's ``final_success`` if none was logged."""
+    _, success = curve(run.metrics, SUCCESS)
+    if success.size:
+        return float(success[-1])
+    value = run.summary.get("final_success")
+    return float(value) if value is not None else math.nan
+
+
+def stage_success(run: Run) -> float:
+    """A source run's success as its pipeline ranked it: summary ``final_success`` first.
+
+    (The end-of-stage evaluation uses more episodes than the periodic ``eval/success``.)
+    """
+    value = run.summary.get("final_success")
+    return float(value) if value is not None else final_success(run)
+
+
+def auc(frames: Sequence[float], success: Sequence[float]) -> float:
+    """Trapezoid area under success(frames) over the frame span, so in [0, 1].
+
+    Normalising by the span makes runs with different budgets or eval schedules comparable:
+    it is the mean success over the evaluated part of training (one point: that point).
+    """
+    x, y = np.asarray(frames, float), np.asarray(success, float)
+    keep = ~(np.isnan(x) | np.isnan(y))
+    x, y = x[keep], y[keep]
+    if x.size == 0:
+        return math.nan
+    order = np.argsort(x, kind="stable")
+    x, y = x[order], y[order]
+    span = x[-1] - x[0]
+    if span <= 0:
+        return float(y.mean())
+    return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(x)) / span)
+
+
+def iqm(values: Sequence[float] | np.ndarray) -> float | np.ndarray:
+    """Interquartile mean along the last axis: mean of the middle 50% of the scores.
+
+    Agarwal et al. (2021): robust to outlier seeds like the median, yet uses half the data
+    so it is far less noisy with few seeds. Cuts ``int(0.25 n)`` scores at each end, exactly
+    as ``scipy.stats.trim_mean(x, 0.25)`` (used by rliable); for ``n < 4`` it is the mean.
+    """
+    scores = np.sort(np.asarray(values, float), axis=-1)
+    n = scores.shape[-1]
+    if n == 0:
+        return math.nan
+    cut = int(0.25 * n)
+    middle = scores[..., cut : n - cut].mean(axis=-1)
+    return float(middle) if middle.ndim == 0 else middle
+
+
+def stratified_bootstrap_ci(
+    scores_by_target: Mapping[str, Sequence[float]],
+    statistic: Callable[[np.ndarray], np.ndarray] = iqm,
+    n_resamples: int = N_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+    level: float = CI_LEVEL,
+) -> tuple[float, float]:
+    """Percentile CI of ``statistic`` over all scores, resampling seeds within each target.
+
+    Stratifying keeps every target in every resample (Agarwal et al. 2021, rliable's
+    ``StratifiedBootstrap``), so the interval reflects seed noise, not which tasks were
+    drawn. ``statistic`` gets a ``(n_resamples, n_scores)`` array and reduces the last axis.
+    A fixed ``seed`` makes the report reproducible.
+    """
+    strata = [np.asarray(s, float) for s in scores_by_target.values()]
+    strata = [s[~np.isnan(s)] for s in strata]
+    strata = [s for s in strata if s.size]
+    if not strata:
+        return math.nan, math.nan
+    rng = np.random.default_rng(seed)
+    resampled = np.concatenate(
+        [s[rng.integers(0, s.size, size=(n_resamples, s.size))] for s in strata], axis=1
+    )
+    stats = np.asarray(statistic(resampled), float)
+    tail = 100 * (1 - level) / 2
+    low, high = np.percentile(stats, [tail, 100 - tail])
+    return float(low), float(high)
+
+
+def transfer_scores(transfer: Iterable[Run]) -> pd.DataFrame:
+    """One row per transfer run: method, target, seed, final success, AUC."""
+    rows = []
+    for run in transfer:
+        frames, success = curve(run.metrics, SUCCESS)
+        rows.append(
+            {
+                "method": run.method,
+                "target": run.env,
+                "seed": run.seed,
+                "final_success": final_success(run),
+                "auc": auc(frames, success),
+                "path": str(run.path),
+            }
+        )
+    scores = pd.DataFrame(
+        rows, columns=["method", "target", "seed", "final_success", "auc", "path"]
+    )
+    dupes = scores[scores.duplicated(["method", "target", "seed"], keep=False)]
+    for (method, target, seed), group in dupes.groupby(["method", "target", "seed"]):
+        note(f"{len(group)} runs of {method} on {target} seed {seed}; all are counted")
+    return scores
+
+
+def ordered(names: Iterable[str], order: Sequence[str]) -> list[str]:
+    """``names`` in ``order`` first, then the rest alphabetically."""
+    names = set(names)
+    return [n for n in order if n in names] + sorted(names - set(order))
+
+
+def summarise(values: pd.Series) -> dict[str, float]:
+    v = values.dropna()
+    if v.empty:
+        return {"mean": math.nan, "min": math.nan, "max": math.nan}
+    return {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max())}
+
+
+def per_target_rows(scores: pd.DataFrame) -> list[dict]:
+    """Mean, min, max over seeds of final success and AUC per (method, target)."""
+    rows = []
+    for (method, target), group in scores.groupby(["method", "target"]):
+        row = {"method": method, "target": target, "n_targets": 1, "n_seeds": len(group)}
+        for metric in ("final_success", "auc"):
+            row.update({f"{metric}_{k}": v for k, v in summarise(group[metric]).items()})
+        rows.append(row)
+    return rows
+
+
+def aggregate_rows(
+    scores: pd.DataFrame, n_resamples: int = N_RESAMPLES, seed: int = BOOTSTRAP_SEED
+) -> list[dict]:
+    """Per method over all (target, seed) scores: IQM with a stratified-bootstrap CI."""
+    rows = []
+    for method, group in scores.groupby("method"):
+        row = {
+            "method": method,
+            "target": AGGREGATE_TARGET,
+            "n_targets": group["target"].nunique(),
+            "n_seeds": len(group),
+        }
+        for metric in ("final_success", "auc"):
+            row.update({f"{metric}_{k}": v for k, v in summarise(group[metric]).items()})
+            by_target = {t: g[metric].dropna().to_numpy() for t, g in group.groupby("target")}
+            row[f"{metric}_iqm"] = iqm(group[metric].dropna().to_numpy())
+            low, high = stratified_bootstrap_ci(by_target, n_resamples=n_resamples, seed=seed)
+            row[f"{metric}_iqm_ci_low"], row[f"{metric}_iqm_ci_high"] = low, high
+        rows.append(row)
+    return rows
+
+
+def results_table(
+    scores: pd.DataFrame, n_resamples: int = N_RESAMPLES, seed: int = BOOTSTRAP_SEED
+) -> pd.DataFrame:
+    """Per-(method, target) rows then each method's aggregate row, in the fixed orders."""
+    table = pd.DataFrame(
+        per_target_rows(scores) + aggregate_rows(scores, n_resamples, seed), columns=CSV_COLUMNS
+    )
+    methods = ordered(table["method"], METHOD_ORDER)
+    targets = ordered(set(table["target"]) - {AGGREGATE_TARGET}, TARGET_ORDER) + [AGGREGATE_TARGET]
+    table["method"] = pd.Categorical(table["method"], methods, ordered=True)
+    table["target"] = pd.Categorical(table["target"], targets, ordered=True)
+    table = table.sort_values(["method", "target"]).reset_index(drop=True)
+    return table.astype({"method": str, "target": str})
+
+
+def source_stage_table(transfer: Sequence[Run], sources: Sequence[Run]) -> pd.DataFrame:
+    """Per method: the source seed that was transferred and its M1 success, plus all seeds.
+
+    The transferred seed comes from the transfer summaries (``source_seed``,
+    ``source_success``); without transfer runs it is the best source run found.
+    """
+    rows = []
+    for method in ordered({r.method for r in [*transfer, *sources]}, METHOD_ORDER):
+        mine = sorted((r for r in sources if r.method == method), key=lambda r: str(r.seed))
+        linked = [r for r in transfer if r.method == method and r.summary.get("source_run")]
+        if linked:
+            picked = {
+                (r.summary.get("source_seed"), r.summary.get("source_success")) for r in linked
+            }
+            choices = sorted(picked, key=str)
+            if len(choices) > 1:
+                note(f"{method}: transfer runs loaded different source seeds {choices}")
+            best_seed, best_success = choices[0]
+            env = linked[0].summary.get("source_env") or (mine[0].env if mine else "")
+        elif mine:
+            best = max(mine, key=stage_success)
+            best_seed, best_success, env = best.seed, stage_success(best), best.env
+        else:
+            continue  # e.g. random: trained from scratch, no source stage
+        rows.append(
+            {
+                "method": method,
+                "source_env": env,
+                "best_seed": best_seed,
+                "best_success": best_success,
+                "seeds": ", ".join(f"{r.seed}: {stage_success(r):.3f}" for r in mine),
+            }
+        )
+    return pd.DataFrame(
+        rows, columns=["method", "source_env", "best_seed", "best_success", "seeds"]
+    )
+
+
+# -- figures ------------------------------------------------------------------------------
+def method_colours(methods: Iterable[str]) -> dict[str, str]:
+    """Fixed colour per method: its position in METHOD_ORDER, unknown methods after."""
+    extra = sorted(set(methods) - set(METHOD_ORDER))
+    names = [*METHOD_ORDER, *extra]
+    return {name: f"C{i % 10}" for i, name in enumerate(names)}
+
+
+def envelope(
+    curves: Sequence[tuple[np.ndarray, np.ndarray]],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(x, mean, min, max) across curves on the union of their x values.
+
+    Each curve is linearly interpolated inside its own x range only, so seeds evaluated at
+    different frames still combine and nothing is extrapolated past a run's end.
+    """
+    curves = [(x, y) for x, y in curves if x.size]
+    if not curves:
+        empty = np.empty(0)
+        return empty, empty, empty, empty
+    grid = np.unique(np.concatenate([x for x, _ in curves]))
+    stack = np.full((len(curves), grid.size), np.nan)
+    for i, (x, y) in enumerate(curves):
+        inside = (grid >= x[0]) & (grid <= x[-1])
+        stack[i, inside] = np.interp(grid[inside], x, y)
+    return grid, np.nanmean(stack, 0), np.nanmin(stack, 0), np.nanmax(stack, 0)
+
+
+def plot_envelopes(ax, runs: Sequence[Run], column: str, colours: Mapping[str, str]) -> bool:
+    """Mean line and min-max band of ``column`` per method on ``ax``; False if nothing drawn."""
+    drawn = False
+    for method in ordered({r.method for r in runs}, METHOD_ORDER):
+        curves = [curve(r.metrics, column) for r in runs if r.method == method]
+        x, mean, low, high = envelope(curves)
+        if not x.size:
+            continue
+        n = sum(1 for c in curves if c[0].size)
+        colour = colours[method]
+        ax.plot(x, mean, color=colour, label=f"{method} (n={n})", lw=1.6)
+        ax.fill_between(x, low, high, color=colour, alpha=0.2, lw=0)
+        drawn = True
+    return drawn
+
+
+def grid_axes(n: int, ncols: int = 3, size: tuple[float, float] = (4.2, 3.2)):
+    ncols = min(ncols, n)
+    nrows = math.ceil(n / ncols)
+    fig, axes = plt.subplots(
+        nrows, ncols, figsize=(size[0] * ncols, size[1] * nrows), squeeze=False
+    )
+    for ax in axes.flat[n:]:
+        ax.set_visible(False)
+    return fig, list(axes.flat[:n])
+
+
+def save_figure(fig, axes: Sequence, path: Path) -> None:
+    """One legend (the union of all panels' methods) under the panels, then save and close."""
+    handles: dict[str, object] = {}
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(label.split(" (n=")[0], handle)
+    labels = ordered(handles, METHOD_ORDER)
+    fig.legend(
+        [handles[k] for k in labels],
+        labels,
+        loc="lower center",
+        ncol=min(len(labels), 7),
+        frameon=False,
+    )
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_transfer(transfer: Sequence[Run], path: Path) -> None:
+    """Figure 4: greedy success vs transfer frames, one panel per target env."""
+    targets = ordered({r.env for r in transfer}, TARGET_ORDER)
+    colours = method_colours(r.method for r in transfer)
+    fig, axes = grid_axes(len(targets))
+    for ax, target in zip(axes, targets, strict=True):
+        runs = [r for r in transfer if r.env == target]
+        if not plot_envelopes(ax, runs, SUCCESS, colours):
+            ax.text(0.5, 0.5, "no evaluations logged", ha="center", transform=ax.transAxes)
+        ax.set_title(target)
+        ax.set_xlabel("transfer frames")
+        ax.set_ylabel("greedy success")
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+    save_figure(fig, axes, path)
+
+
+def plot_source_metric(
+    sources: Sequence[Run], panels: Sequence[tuple[str, str]], path: Path, title: str
+) -> bool:
+    """Figure 5 panels: each ``(column, y label)`` vs source frames; False if no data at all."""
+    panels = [
+        (col, label) for col, label in panels if any(curve(r.metrics, col)[0].size for r in sources)
+    ]
+    if not panels:
+        return False
+    colours = method_colours(r.method for r in sources)
+    fig, axes = grid_axes(len(panels), size=(5.0, 3.6))
+    for ax, (column, label) in zip(axes, panels, strict=True):
+        plot_envelopes(ax, sources, column, colours)
+        ax.set_title(f"{title}: {column}")
+        ax.set_xlabel("source frames")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    save_figure(fig, axes, path)
+    return True
+
+
+# -- writing ------------------------------------------------------------------------------
+def fmt(value: object, digits: int = 3) -> str:
+    if isinstance(value, float | np.floating):
+        return "" if math.isnan(value) else f"{value:.{digits}f}"
+    return "" if value is None else str(value)
+
+
+def markdown_table(header: Sequence[str], rows: Iterable[Sequence[object]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(fmt(v) for v in row) + " |" for row in rows]
+    return [*lines, ""]
+
+
+def source_markdown(stages: pd.DataFrame) -> list[str]:
+    lines = ["## Source stage (M1)", ""]
+    if stages.empty:
+        return [*lines, "No source runs found.", ""]
+    header = ["method", "source env", "best seed", "its M1 success", "seeds found: success"]
+    lines += markdown_table(header, stages.itertuples(index=False))
+    lines += [
+        "Best seed: the source seed the transfer runs loaded (`source_seed`, `source_success`);"
+        " without transfer runs, the source run found with the highest `final_success`.",
+        "",
+    ]
+    return lines
+
+
+def transfer_markdown(table: pd.DataFrame) -> list[str]:
+    """Per-target tables (``mean [min, max]``, n seeds) and the per-method IQM table."""
+    per_target = table[table["target"] != AGGREGATE_TARGET]
+    targets = list(dict.fromkeys(per_target["target"]))
+    methods = list(dict.fromkeys(table["method"]))
+    lines = []
+    for metric, name in (("final_success", "Final greedy success"), ("auc", "Normalised AUC")):
+        lines += [f"## {name} per target: mean [min, max] (seeds)", ""]
+        rows = []
+        for method in methods:
+            cells = [method]
+            for target in targets:
+                hit = per_target[
+                    (per_target["method"] == method) & (per_target["target"] == target)
+                ]
+                if hit.empty:
+                    cells.append("")
+                    continue
+                r = hit.iloc[0]
+                cells.append(
+                    f"{fmt(r[f'{metric}_mean'])} [{fmt(r[f'{metric}_min'], 2)}, "
+                    f"{fmt(r[f'{metric}_max'], 2)}] ({r['n_seeds']})"
+                )
+            rows.append(cells)
+        lines += markdown_table(["method", *targets], rows)
+    level = int(round(100 * CI_LEVEL))
+    lines += [f"## Aggregate over targets: IQM [{level}% stratified-bootstrap CI]", ""]
+    agg = table[table["target"] == AGGREGATE_TARGET]
+    rows = [
+        [
+            r["method"],
+            r["n_targets"],
+            r["n_seeds"],
+            f"{fmt(r['final_success_iqm'])} [{fmt(r['final_success_iqm_ci_low'])}, "
+            f"{fmt(r['final_success_iqm_ci_high'])}]",
+            f"{fmt(r['auc_iqm'])} [{fmt(r['auc_iqm_ci_low'])}, {fmt(r['auc_iqm_ci_high'])}]",
+        ]
+        for _, r in agg.iterrows()
+    ]
+    lines += markdown_table(["method", "targets", "scores", "final success IQM", "AUC IQM"], rows)
+    return lines
+
+
+def write_markdown(
+    path: Path,
+    root: Path,
+    table: pd.DataFrame | None,
+    stages: pd.DataFrame,
+    n_resamples: int,
+    seed: int,
+) -> None:
+    lines = ["# infodist report", "", f"Runs under `{root.resolve()}`.", ""]
+    lines += source_markdown(stages)
+    if table is None:
+        lines += [
+            "## Transfer",
+            "",
+            "No transfer runs found: only the source-stage figures were written.",
+            "",
+        ]
+    else:
+        lines += transfer_markdown(table)
+        lines += [
+            "Final success: last logged `eval/success` of a transfer run (summary "
+            "`final_success` if none). AUC: trapezoid of `eval/success` over transfer frames "
+            "divided by the evaluated frame span (in [0, 1]). IQM: mean of the middle 50% of "
+            f"all (target, seed) scores; CI: {n_resamples} stratified-bootstrap resamples of "
+            f"seeds within each target, percentile interval, RNG seed {seed}.",
+            "",
+        ]
+    path.write_text("\n".join(lines))
+
+
+def remove_stale(out: Path, written: Iterable[str]) -> None:
+    """Drop outputs of an earlier report that this one did not rewrite."""
+    for name in set(OUTPUT_NAMES) - set(written):
+        (out / name).unlink(missing_ok=True)
+
+
+def make_report(
+    root: Path, out: Path, n_resamples: int = N_RESAMPLES, seed: int = BOOTSTRAP_SEED
+) -> list[Path]:
+    """Write every output the runs under ``root`` allow into ``out``; returns their paths."""
+    runs = load_runs(root) if root.is_dir() else []
+    if not runs:
+        raise NoRunsError(f"no runs ({SUMMARY_NAME}) found under {root}")
+    transfer, sources = split_runs(runs)
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[str] = []
+    table = None
+    if transfer:
+        plot_transfer(transfer, out / "transfer.png")
+        table = results_table(transfer_scores(transfer), n_resamples, seed)
+        table.to_csv(out / "results.csv", index=False, float_format="%.6g")
+        written += ["transfer.png", "results.csv"]
+    else:
+        note("no transfer runs: skipping transfer.png and results.csv")
+    if not sources:
+        note("no source runs: skipping visitation.png and feature_rank.png")
+    else:
+        figures = (
+            ("visitation.png", [(VISITS, "off-path visits (running)")], "Fig. 5a"),
+            ("feature_rank.png", [(ERANK, "effective rank"), (SRANK, "stable rank")], "Fig. 5b"),
+        )
+        for name, panels, title in figures:
+            if plot_source_metric(sources, panels, out / name, title):
+                written.append(name)
+            else:
+                columns = ", ".join(col for col, _ in panels)
+                note(f"no source run logged {columns}: skipping {name}")
+    write_markdown(
+        out / "results.md", root, table, source_stage_table(transfer, sources), n_resamples, seed
+    )
+    written.append("results.md")
+    remove_stale(out, written)
+    return [out / name for name in OUTPUT_NAMES if name in written]
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog="python -m infodist.report", description=__doc__.split("\n")[0]
+    )
+    parser.add_argument("dir", type=Path, help="a run dir or a Hydra multirun dir")
+    parser.add_argument("--out", type=Path, default=None, help="output dir (default DIR/report)")
+    parser.add_argument("--resamples", type=int, default=N_RESAMPLES, help="bootstrap resamples")
+    parser.add_argument("--seed", type=int, default=BOOTSTRAP_SEED, help="bootstrap RNG seed")
+    return parser.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    root = args.dir.expanduser()
+    out = args.out if args.out is not None else root / REPORT_DIRNAME
+    try:
+        written = make_report(root, out, args.resamples, args.seed)
+    except NoRunsError as err:
+        print(f"infodist.report: {err}", file=sys.stderr)
+        return 2
+    for path in written:
+        print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

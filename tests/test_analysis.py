@@ -1,0 +1,82 @@
+"""Feature rank against hand-computed singular values; the off-path visit counter."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from infodist.analysis.feature_rank import effective_rank, singular_values, srank
+from infodist.analysis.visitation import INFO_KEY, OffPathVisitCounter, off_path_cells
+from infodist.envs import make_env
+from infodist.envs.oracle import first_room_cells, shortest_path_cells
+
+
+def diagonal(values, rows=10):
+    """A rows x d matrix whose singular values are exactly ``values``."""
+    matrix = np.zeros((rows, len(values)))
+    matrix[np.arange(len(values)), np.arange(len(values))] = values
+    return matrix
+
+
+def test_singular_values_of_a_diagonal_matrix():
+    np.testing.assert_allclose(singular_values(diagonal([3.0, 1.0, 2.0])), [3.0, 2.0, 1.0])
+
+
+def test_effective_rank_hand_computed():
+    # s = (3, 1): p = (0.75, 0.25); erank = exp(-(0.75 ln 0.75 + 0.25 ln 0.25)) = 1.7548...
+    expected = math.exp(-(0.75 * math.log(0.75) + 0.25 * math.log(0.25)))
+    assert effective_rank(diagonal([3.0, 1.0])) == pytest.approx(expected)
+    assert expected == pytest.approx(1.7548, abs=1e-4)
+    # Equal singular values use every direction; a rank-one matrix uses one.
+    assert effective_rank(diagonal([2.0] * 8)) == pytest.approx(8.0)
+    assert effective_rank(diagonal([5.0, 0.0, 0.0])) == pytest.approx(1.0)
+
+
+def test_srank_hand_computed():
+    # s = (90, 9, 1): cumulative shares 0.90, 0.99, 1.0 -> delta 0.01 needs 2, delta 0.1 needs 1.
+    features = diagonal([90.0, 9.0, 1.0])
+    assert srank(features, delta=0.01) == 2
+    assert srank(features, delta=0.1) == 1
+    assert srank(features, delta=0.0) == 3
+
+
+def test_rank_of_random_features_is_bounded_by_dimension():
+    features = np.random.default_rng(0).normal(size=(512, 64))
+    assert 1.0 <= effective_rank(features) <= 64.0
+    assert srank(features) <= 64
+
+
+def test_off_path_cells_avoid_the_shortest_path():
+    env = make_env("multiroom_n2")
+    env.reset(seed=4)
+    cells = off_path_cells(env)
+    assert cells
+    assert set(cells) <= set(first_room_cells(env))
+    assert not set(cells) & set(shortest_path_cells(env))
+
+
+def test_visit_counter_counts_steps_on_the_chosen_cell():
+    """A scripted episode: stand on the chosen cell and turn there twice = 2 visits."""
+    env = OffPathVisitCounter(make_env("multiroom_n2"))
+    _, info = env.reset(seed=4)
+    assert info[INFO_KEY] == 0
+    base = env.unwrapped
+    base.agent_pos = np.array(env.cell)  # teleport next to nothing: stand on the cell
+    _, _, _, _, info = env.step(0)  # turn left: still on the cell
+    assert info[INFO_KEY] == 1
+    _, _, _, _, info = env.step(1)
+    assert info[INFO_KEY] == 2
+    _, info = env.reset(seed=5)
+    assert info[INFO_KEY] == 0
+
+
+def test_visit_counter_cell_is_seeded():
+    a, b = (
+        OffPathVisitCounter(make_env("multiroom_n2")),
+        OffPathVisitCounter(make_env("multiroom_n2")),
+    )
+    a.reset(seed=11)
+    b.reset(seed=11)
+    assert a.cell == b.cell

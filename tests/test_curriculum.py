@@ -1,0 +1,109 @@
+"""Source cache, best-seed choice, weight transfer, stage selection, Hydra sweeps."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+from omegaconf import OmegaConf
+
+from infodist.cache import cached_stage
+from infodist.curriculum import best_source, run_curriculum, source_config
+from infodist.errors import InfodistError
+from infodist.evaluate import evaluate_greedy
+from infodist.policy import load_policy
+from tests.conftest import run_module
+
+CURRICULUM = (
+    "curriculum.source_seeds=2",
+    "curriculum.source_frames=256",
+    "curriculum.transfer_frames=256",
+    "curriculum.eval_every=128",
+    "curriculum.source_analysis=false",
+)
+
+
+def test_source_cache_hit_and_miss(make_cfg, tmp_path):
+    cfg = make_cfg(f"cache_dir={tmp_path / 'cache'}")
+    first = cached_stage(cfg, "sources")
+    stamp = (first / "summary.json").stat().st_mtime_ns
+    again = cached_stage(make_cfg(f"cache_dir={tmp_path / 'cache'}"), "sources")
+    assert again == first
+    assert (first / "summary.json").stat().st_mtime_ns == stamp, "a cache hit must not retrain"
+    changed = cached_stage(make_cfg(f"cache_dir={tmp_path / 'cache'}", "lr=3e-4"), "sources")
+    assert changed != first
+    logging_only = cached_stage(
+        make_cfg(f"cache_dir={tmp_path / 'cache'}", "logger=tensorboard"), "sources"
+    )
+    assert logging_only == first, "logging does not change what a stage computes"
+
+
+def test_best_source_prefers_success_then_speed():
+    runs = [
+        {"seed": 0, "final_success": 0.95, "frames_to_threshold": 90_000},
+        {"seed": 1, "final_success": 0.97, "frames_to_threshold": 120_000},
+        {"seed": 2, "final_success": 0.97, "frames_to_threshold": 100_000},
+        {"seed": 3, "final_success": 0.97, "frames_to_threshold": None},
+    ]
+    assert best_source(runs)["seed"] == 2
+
+
+def test_transfer_starts_from_the_best_source_policy(make_cfg, tmp_path):
+    cache = tmp_path / "cache"
+    cfg = make_cfg("env=multiroom_ball", f"cache_dir={cache}", *CURRICULUM)
+    summary = run_curriculum(cfg)
+    assert summary["stage"] == "transfer" and summary["source_seed"] in (0, 1)
+    sources = json.loads((tmp_path / "run" / "sources.json").read_text())
+    assert len(sources["all"]) == 2
+    with open(tmp_path / "run" / "metrics.csv", newline="") as handle:
+        first = next(csv.DictReader(handle))
+    assert first["update"] == "0" and first["frames"] == "0"
+    policy = load_policy(summary["source_run"])
+    direct = evaluate_greedy(policy.act, "multiroom_ball", cfg.eval.episodes, cfg.seed)
+    assert float(first["eval/success"]) == direct["success_rate"]
+    assert float(first["eval/length"]) == direct["mean_length"]
+    # The source stage ran on the source env with the curriculum's seeds and budget.
+    source_cfg = OmegaConf.create(
+        json.loads(json.dumps(OmegaConf.to_container(source_config(cfg, 1))))
+    )
+    assert source_cfg.env.name == "multiroom_n2" and source_cfg.seed == 1
+
+
+def test_stage_transfer_needs_cached_sources(make_cfg, tmp_path):
+    cfg = make_cfg("env=multiroom_ball", "stage=transfer", f"cache_dir={tmp_path}", *CURRICULUM)
+    with pytest.raises(InfodistError, match="stage=source"):
+        run_curriculum(cfg)
+
+
+def test_random_method_trains_the_target_from_scratch(make_cfg, tmp_path):
+    from infodist.config import CONF_DIR
+
+    if not (CONF_DIR / "method" / "random.yaml").exists():
+        pytest.skip("method=random is not configured yet")
+    cfg = make_cfg("method=random", "env=multiroom_ball", f"cache_dir={tmp_path}", *CURRICULUM)
+    summary = run_curriculum(cfg)
+    assert summary["source_run"] is None and summary["method"] == "random"
+    assert not (tmp_path / "sources").exists()
+
+
+def test_multirun_sweep_of_two_tiny_jobs(tmp_path):
+    result = run_module(
+        "infodist.train",
+        "-m",
+        "seed=0,1",
+        "num_envs=4",
+        "num_steps=32",
+        "minibatch_size=64",
+        "epochs=1",
+        "total_frames=128",
+        "eval.episodes=2",
+        "eval.every_frames=0",
+        "progress=false",
+        f"hydra.sweep.dir={tmp_path}",
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    summaries = sorted(tmp_path.glob("**/summary.json"))
+    assert len(summaries) == 2
+    assert {json.loads(p.read_text())["seed"] for p in summaries} == {0, 1}
+    assert all("sparse/multiroom_n2" in str(p) for p in summaries)

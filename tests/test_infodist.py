@@ -1,0 +1,190 @@
+"""The InfODist method: config, demonstrations, proximity targets, end to end and resume."""
+
+from __future__ import annotations
+
+import csv
+
+import pytest
+import torch
+from hydra.utils import instantiate
+from tensordict import TensorDict
+
+from infodist.checkpoint import CHECKPOINT_NAME, load_checkpoint
+from infodist.config import compose
+from infodist.demonstrations import (
+    OracleDemonstrator,
+    TeacherDemonstrator,
+    collect_demonstrations,
+    demonstration_targets,
+    load_or_collect,
+)
+from infodist.envs import make_env
+from infodist.envs.oracle import shortest_actions
+from infodist.methods.infodist import InfODistHook
+from infodist.proximity import proximity_targets
+from infodist.trainer import Trainer, make_method
+from tests.conftest import TINY
+from transforms.proximity import ProximityReward, UncertaintyPenalty
+from transforms.return_normalization import ReturnNormalization
+
+#: A one-room task: a barely trained teacher's sampled actions still solve some episodes.
+SMALL = (
+    "env=multiroom_n1",
+    "method.demo_actions=sample",
+    "method.demo_count=2",
+    "method.demo_max_episodes=200",
+)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_torch_thread():
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="module")
+def teacher(tmp_path_factory):
+    """A 256-frame plain-PPO checkpoint on the one-room task."""
+    run_dir = tmp_path_factory.mktemp("teacher")
+    Trainer(compose([*TINY, f"run_dir={run_dir}", "env=multiroom_n1"])).train()
+    return run_dir / CHECKPOINT_NAME
+
+
+def infodist_cfg(run_dir, *overrides):
+    return compose([*TINY, f"run_dir={run_dir}", "method=infodist", *overrides])
+
+
+def test_method_keys_reach_the_hook_and_transforms_share_the_ensemble(tmp_path):
+    cfg = infodist_cfg(
+        tmp_path,
+        "method.delta=0.9",
+        "method.lam=0",
+        "method.ensemble_size=2",
+        "method.demonstrator=oracle",
+        "method.buffer_size=50",
+    )
+    hook = instantiate(cfg.method.hooks[0])
+    assert isinstance(hook, InfODistHook)
+    assert (hook.delta, hook.lam, len(hook.ensemble.members)) == (0.9, 0.0, 2)
+    assert hook.success_buffer.capacity == 50 and hook.demonstrator == "oracle"
+    transforms = make_method(cfg).batch_transforms
+    assert [type(t) for t in transforms] == [
+        ProximityReward,
+        UncertaintyPenalty,
+        ReturnNormalization,
+    ]
+    assert transforms[0].ensemble is transforms[1].ensemble
+    off = make_method(infodist_cfg(tmp_path, "method.reward_norm=false")).batch_transforms
+    assert [type(t) for t in off] == [ProximityReward, UncertaintyPenalty]
+
+
+def test_student_successes_get_discounted_targets_and_failures_zero(tmp_path):
+    hook = instantiate(infodist_cfg(tmp_path, "method.delta=0.8").method.hooks[0])
+    steps = 5
+    obs = torch.arange(2 * steps, dtype=torch.uint8).reshape(2, steps, 1, 1, 1)
+    obs = obs.expand(2, steps, 7, 7, 3).clone()
+    done = torch.zeros(2, steps, 1, dtype=torch.bool)
+    success = torch.zeros_like(done)
+    done[0, 2] = success[0, 2] = True  # env 0 reaches the goal on its third step
+    done[1, 4] = True  # env 1 is truncated
+    batch = TensorDict(
+        {"observation": obs, "next": {"observation": obs + 100, "done": done, "success": success}},
+        batch_size=[2, steps],
+    )
+    hook.add_episodes(batch)
+    assert len(hook.success_buffer) == 4 and len(hook.failure_buffer) == 6
+    assert torch.allclose(hook.success_buffer.targets[:4], proximity_targets(4, 0.8))
+    assert hook.success_buffer.obs[:4, 0, 0, 0].tolist() == [0, 1, 2, 102]  # goal state last
+    assert torch.equal(hook.failure_buffer.targets[:6], torch.zeros(6))
+    # Env 0's next episode (steps 3-4) is still running: nothing from it yet.
+    assert hook.failure_buffer.obs[:6, 0, 0, 0].tolist() == [5, 6, 7, 8, 9, 109]
+
+
+def test_oracle_demonstrations_are_shortest_paths_and_cached(tmp_path):
+    demos = collect_demonstrations(OracleDemonstrator(), "multiroom_n2", 3, seed=0)
+    assert demos.get("observation").dtype == torch.uint8
+    assert demos.get("observation").shape[1:] == (7, 7, 3)
+    assert demos.get("episode").unique().tolist() == [0, 1, 2]
+    for episode in range(3):
+        rows = demos.get("episode") == episode
+        length = int(rows.sum())
+        assert demos.get("t")[rows].tolist() == list(range(length))
+        assert (demos.get("length")[rows] == length).all()
+    targets = demonstration_targets(demos, 0.95)
+    last = demos.get("t") == demos.get("length") - 1
+    assert torch.equal(targets[last], torch.ones(3))
+    # Oracle plans are shortest: each episode has one more state than the plan has steps.
+    env = make_env("multiroom_n2")
+    from infodist.demonstrations import demo_layout_seeds
+
+    for episode, layout in enumerate(demo_layout_seeds(0, 3)):
+        env.reset(seed=layout)
+        assert int((demos.get("episode") == episode).sum()) == len(shortest_actions(env)) + 1
+    path = tmp_path / "demos.pt"
+    saved = load_or_collect(path, lambda: demos)
+    again = load_or_collect(path, lambda: pytest.fail("the cached file should be reused"))
+    assert torch.equal(saved.get("observation"), again.get("observation"))
+
+
+def test_teacher_demonstrations_keep_only_successes(teacher):
+    demos = collect_demonstrations(
+        TeacherDemonstrator(teacher, "sample", seed=0),
+        "multiroom_n1",
+        2,
+        seed=0,
+        max_episodes=200,
+    )
+    assert demos.get("episode").unique().tolist() == [0, 1]
+    # Every kept episode ends on the goal: its last state was reached by a successful step.
+    assert (demos.get("length") >= 2).all()
+
+
+def read_metrics(run_dir):
+    with open(run_dir / "metrics.csv", newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def test_end_to_end_then_resume_continues_the_proximity_state(tmp_path, teacher):
+    run_dir = tmp_path / "run"
+    overrides = (f"method.teacher={teacher}", *SMALL, "method.min_failures=16")
+    summary = Trainer(infodist_cfg(run_dir, *overrides)).train()
+    assert summary["method"] == "infodist" and summary["frames"] == 256
+    rows = read_metrics(run_dir)
+    for key in (
+        "proximity/loss",
+        "proximity/f_success",
+        "proximity/f_failure",
+        "infodist/reward",
+        "proximity/pretrain_loss",
+    ):
+        assert any(row.get(key) for row in rows), key
+    assert list(teacher.parent.glob("demos-multiroom_n1-teacher-sample-n2-seed0.pt"))
+
+    saved = load_checkpoint(run_dir / CHECKPOINT_NAME)["hooks"][0]
+    resumed = Trainer(infodist_cfg(run_dir, *overrides, "total_frames=512"))
+    hook = resumed.method.hooks[0]
+    assert hook.pretrain_loss is None  # restored, not pre-trained again
+    for key, value in hook.ensemble.state_dict().items():
+        assert torch.equal(value, saved["ensemble"][key]), key
+    assert len(hook.failure_buffer) == saved["failure_buffer"]["size"] > 0
+    assert torch.equal(hook.normalizer.returns, saved["normalizer"]["_extra_state"]["returns"])
+    assert resumed.train()["resumed"] is True
+    assert read_metrics(run_dir)[-1]["frames"] == "512"
+
+
+def test_hook_state_dict_round_trip(tmp_path, teacher):
+    cfg = infodist_cfg(tmp_path, f"method.teacher={teacher}", *SMALL, "method.min_failures=16")
+    trainer = Trainer(cfg)
+    trainer.train()
+    source = trainer.method.hooks[0]
+    copy = instantiate(cfg.method.hooks[0])
+    copy.load_state_dict(source.state_dict())
+    obs = source.failure_buffer.obs[:8]
+    assert torch.equal(copy.ensemble(obs), source.ensemble(obs))
+    assert torch.equal(copy.failure_buffer.obs, source.failure_buffer.obs)
+    assert (
+        copy.optimizer.state_dict()["state"].keys() == source.optimizer.state_dict()["state"].keys()
+    )
+    assert torch.equal(copy.normalizer.return_stats.var, source.normalizer.return_stats.var)

@@ -1,0 +1,287 @@
+"""The report tool on a tiny synthetic multirun dir: files, numbers, statistics, errors."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from PIL import Image
+
+from infodist import report
+from tests.conftest import run_module
+
+METHODS = ("infodist", "sparse")
+TARGETS = ("multiroom_n3", "multiroom_key")
+#: Final success level ``a`` per (method, target, seed). Each transfer run evaluates at
+#: frames 2000, 4000, 6000 with success a/3, 2a/3, a: final = a, normalised AUC = 2a/3.
+LEVEL = {
+    ("infodist", "multiroom_n3"): (0.8, 0.9),
+    ("infodist", "multiroom_key"): (0.6, 0.4),
+    ("sparse", "multiroom_n3"): (0.5, 0.7),
+    ("sparse", "multiroom_key"): (0.1, 0.3),
+}
+SOURCE_SUCCESS = (0.7, 0.95)  # source seeds 0 and 1: seed 1 is the one transferred
+
+
+def write_run(run_dir: Path, summary: dict, rows: list[dict]) -> Path:
+    run_dir.mkdir(parents=True)
+    (run_dir / "summary.json").write_text(json.dumps(summary))
+    columns = list(dict.fromkeys(key for row in rows for key in row))
+    with open(run_dir / "metrics.csv", "w", newline="") as handle:
+        writer = csv.DictWriter(handle, columns, restval="")
+        writer.writeheader()
+        writer.writerows(rows)
+    return run_dir
+
+
+def base_summary(method: str, env: str, seed: int, stage: str, success: float) -> dict:
+    return {
+        "method": method,
+        "env": env,
+        "seed": seed,
+        "stage": stage,
+        "frames": 6000,
+        "final_success": success,
+        "frames_to_threshold": None,
+        "wall_time_s": 1.0,
+        "fps": 6000.0,
+    }
+
+
+def source_rows(seed: int, analysis: bool = True) -> list[dict]:
+    rows = []
+    for update in range(1, 6):
+        row = {"update": update, "frames": 1000 * update, "time/wall": 0.1 * update}
+        if analysis:
+            row["analysis/offpath_visits"] = 10 - update + seed
+            row["analysis/offpath_visits_running"] = 5.0 + update + seed
+            if update % 2:  # the rank is measured on some updates only
+                row["analysis/erank"] = 20.0 + update + seed
+                row["analysis/srank"] = 10.0 + update + seed
+        rows.append(row)
+    return rows
+
+
+def write_source(run_dir: Path, method: str, seed: int, analysis: bool = True) -> Path:
+    summary = base_summary(method, "multiroom_n2", seed, "source", SOURCE_SUCCESS[seed])
+    return write_run(run_dir, summary, source_rows(seed, analysis))
+
+
+def transfer_rows(level: float) -> list[dict]:
+    rows = []
+    for update in range(1, 7):
+        row = {"update": update, "frames": 1000 * update, "time/wall": 0.1 * update}
+        row["eval/success"] = level * update / 6 if update % 2 == 0 else ""
+        rows.append(row)
+    return rows
+
+
+def make_multirun(root: Path) -> Path:
+    """DIR with 2 methods x 2 targets x 2 seeds of transfer runs; sources in DIR and a cache.
+
+    infodist: source seed 1 in a cache outside DIR (found via ``source_run`` only), seed 0
+    inside DIR. sparse: both inside DIR, seed 1 also referenced through an unnormalised path
+    (found twice, must count once).
+    """
+    multirun, cache = root / "multirun" / "2024-01-01_00-00-00", root / "cache" / "sources"
+    sources = {
+        "infodist": write_source(cache / "infodist-multiroom_n2-seed1-abc", "infodist", 1),
+        "sparse": write_source(multirun / "source" / "sparse" / "seed1", "sparse", 1),
+    }
+    write_source(multirun / "source" / "infodist" / "seed0", "infodist", 0)
+    write_source(multirun / "source" / "sparse" / "seed0", "sparse", 0)
+    linked = {
+        "infodist": str(sources["infodist"]),
+        "sparse": str(sources["sparse"].parent / ".." / "sparse" / "seed1"),
+    }
+    for (method, target), levels in LEVEL.items():
+        for seed, level in enumerate(levels):
+            summary = base_summary(method, target, seed, "transfer", level)
+            summary.update(
+                source_run=linked[method],
+                source_seed=1,
+                source_success=SOURCE_SUCCESS[1],
+                source_env="multiroom_n2",
+            )
+            write_run(
+                multirun / method / target / "default" / f"seed{seed}",
+                summary,
+                transfer_rows(level),
+            )
+    return multirun
+
+
+@pytest.fixture
+def multirun(tmp_path) -> Path:
+    return make_multirun(tmp_path)
+
+
+def assert_png(path: Path) -> None:
+    assert path.stat().st_size > 0
+    with Image.open(path) as image:
+        image.verify()
+        assert image.format == "PNG"
+    with Image.open(path) as image:
+        assert min(image.size) > 100
+
+
+# -- statistics ---------------------------------------------------------------------------
+def test_iqm_by_hand():
+    assert report.iqm([1, 2, 3, 4, 5, 6, 7, 8]) == pytest.approx(4.5)  # mean of 3, 4, 5, 6
+    assert report.iqm([0.0, 0.0, 1.0, 100.0]) == pytest.approx(0.5)  # the outlier is cut
+    assert report.iqm([8, 1, 5, 2, 7, 3]) == pytest.approx((2 + 3 + 5 + 7) / 4)  # cut 1 each
+    assert report.iqm([0.2, 0.4, 0.9]) == pytest.approx(0.5)  # n < 4: plain mean
+    rows = report.iqm(np.array([[1, 2, 3, 4], [0, 0, 1, 100]]))
+    np.testing.assert_allclose(rows, [2.5, 0.5])
+
+
+def test_auc_by_hand():
+    assert report.auc([0, 10], [0.0, 1.0]) == pytest.approx(0.5)
+    # unsorted, with a missing evaluation: points (0, 0), (10, 1), (30, 1)
+    frames, success = [10, 30, 0, 20], [1.0, 1.0, 0.0, np.nan]
+    assert report.auc(frames, success) == pytest.approx((5 + 20) / 30)
+    assert report.auc([100], [0.3]) == pytest.approx(0.3)
+    assert np.isnan(report.auc([], []))
+
+
+def test_stratified_bootstrap_ci_contains_iqm_and_is_reproducible():
+    scores = {"a": [0.1, 0.4, 0.5], "b": [0.6, 0.7, 0.95], "c": [0.2, 0.3]}
+    pooled = [s for v in scores.values() for s in v]
+    low, high = report.stratified_bootstrap_ci(scores, seed=3)
+    assert low <= report.iqm(pooled) <= high
+    assert low < high
+    assert (low, high) == report.stratified_bootstrap_ci(scores, seed=3)
+    assert (low, high) != report.stratified_bootstrap_ci(scores, seed=4)
+    # one score per target: every resample is the same, the interval is that point
+    assert report.stratified_bootstrap_ci({"a": [0.2], "b": [0.4]}) == pytest.approx((0.3, 0.3))
+
+
+def test_final_success_falls_back_to_summary(tmp_path):
+    rows = [{"update": 1, "frames": 1000, "time/wall": 0.1, "eval/success": ""}]
+    run_dir = write_run(
+        tmp_path / "run", base_summary("sparse", "multiroom_key", 0, "transfer", 0.42), rows
+    )
+    assert report.final_success(report.load_run(run_dir)) == pytest.approx(0.42)
+
+
+# -- the report end to end ----------------------------------------------------------------
+def test_sources_found_both_ways_and_deduplicated(multirun):
+    transfer, sources = report.split_runs(report.load_runs(multirun))
+    assert len(transfer) == 8
+    found = sorted((r.method, r.seed) for r in sources)
+    assert found == [("infodist", 0), ("infodist", 1), ("sparse", 0), ("sparse", 1)]
+
+
+def test_report_files_and_numbers(multirun, tmp_path):
+    out = tmp_path / "out"
+    assert report.main([str(multirun), "--out", str(out)]) == 0
+    for name in report.OUTPUT_NAMES:
+        assert (out / name).is_file(), name
+    for name in ("transfer.png", "visitation.png", "feature_rank.png"):
+        assert_png(out / name)
+
+    table = pd.read_csv(out / "results.csv")
+    assert list(table.columns) == list(report.CSV_COLUMNS)
+    assert list(zip(table["method"], table["target"], strict=True)) == [
+        ("infodist", "multiroom_n3"),
+        ("infodist", "multiroom_key"),
+        ("infodist", "all"),
+        ("sparse", "multiroom_n3"),
+        ("sparse", "multiroom_key"),
+        ("sparse", "all"),
+    ]
+    row = table.set_index(["method", "target"])
+    n3 = row.loc[("infodist", "multiroom_n3")]
+    assert n3["n_seeds"] == 2
+    assert (n3["final_success_mean"], n3["final_success_min"], n3["final_success_max"]) == (
+        pytest.approx(0.85),
+        pytest.approx(0.8),
+        pytest.approx(0.9),
+    )
+    # seed 1 (a = 0.3): success 0.1, 0.2, 0.3 at frames 2000, 4000, 6000
+    # -> (0.15 + 0.25) * 2000 / 4000 = 0.2; seed 0 (a = 0.1) gives 0.2 / 3
+    assert row.loc[("sparse", "multiroom_key"), "auc_max"] == pytest.approx(0.2)
+    assert row.loc[("sparse", "multiroom_key"), "auc_min"] == pytest.approx(0.2 / 3)
+    assert n3["auc_mean"] == pytest.approx(2 / 3 * 0.85)
+
+    agg = row.loc[("infodist", "all")]
+    assert (agg["n_targets"], agg["n_seeds"]) == (2, 4)
+    assert agg["final_success_iqm"] == pytest.approx((0.6 + 0.8) / 2)  # of 0.4 0.6 0.8 0.9
+    assert agg["auc_iqm"] == pytest.approx(2 / 3 * 0.7)
+    for metric in ("final_success", "auc"):
+        assert agg[f"{metric}_iqm_ci_low"] <= agg[f"{metric}_iqm"] <= agg[f"{metric}_iqm_ci_high"]
+    assert np.isnan(n3["final_success_iqm"])  # per-target rows carry no aggregate
+
+    md = (out / "results.md").read_text()
+    assert "0.850 [0.80, 0.90] (2)" in md
+    assert "| infodist | multiroom_n2 | 1 | 0.950 | 0: 0.700, 1: 0.950 |" in md
+
+    again = tmp_path / "again"
+    assert report.main([str(multirun), "--out", str(again)]) == 0
+    assert (again / "results.csv").read_text() == (out / "results.csv").read_text()
+
+
+def test_cli_writes_default_report_dir(multirun):
+    proc = run_module("infodist.report", str(multirun), timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    for name in report.OUTPUT_NAMES:
+        assert (multirun / "report" / name).is_file(), name
+    assert_png(multirun / "report" / "transfer.png")
+    # a later report must not read an earlier one's dir as runs
+    (multirun / "report" / "summary.json").write_text("{}")
+    assert all("report" not in p.parts for p in report.find_summaries(multirun))
+
+
+def test_only_source_runs(tmp_path, capsys):
+    write_source(tmp_path / "runs" / "a", "infodist", 0)
+    single = write_source(tmp_path / "runs" / "b", "sparse", 1)
+    summary = json.loads((single / "summary.json").read_text())
+    (single / "summary.json").write_text(json.dumps({**summary, "stage": "single"}))
+    out = tmp_path / "out"
+    assert report.main([str(tmp_path / "runs"), "--out", str(out)]) == 0
+    assert_png(out / "visitation.png")
+    assert_png(out / "feature_rank.png")
+    assert not (out / "transfer.png").exists() and not (out / "results.csv").exists()
+    md = (out / "results.md").read_text()
+    assert "No transfer runs found" in md
+    assert "| sparse | multiroom_n2 | 1 | 0.950 |" in md
+    assert "no transfer runs" in capsys.readouterr().out
+
+
+def test_no_source_metrics_skips_figures(tmp_path, capsys):
+    runs = tmp_path / "runs"
+    source = write_source(runs / "src", "sparse", 0, analysis=False)
+    summary = base_summary("sparse", "multiroom_lava", 0, "transfer", 0.5)
+    summary.update(
+        source_run=str(source), source_seed=0, source_success=0.7, source_env="multiroom_n2"
+    )
+    write_run(runs / "t", summary, transfer_rows(0.5))
+    random = base_summary("random", "multiroom_lava", 0, "transfer", 0.0)
+    random.update(source_run=None, source_seed=None, source_success=None, source_env=None)
+    write_run(runs / "r", random, [{"update": 1, "frames": 1000, "time/wall": 0.1}])
+    out = tmp_path / "out"
+    assert report.main([str(runs), "--out", str(out)]) == 0
+    assert_png(out / "transfer.png")
+    assert not (out / "visitation.png").exists() and not (out / "feature_rank.png").exists()
+    printed = capsys.readouterr().out
+    assert "skipping visitation.png" in printed and "skipping feature_rank.png" in printed
+    table = pd.read_csv(out / "results.csv").set_index(["method", "target"])
+    assert table.loc[("random", "multiroom_lava"), "final_success_mean"] == 0.0  # from summary
+    assert np.isnan(table.loc[("random", "multiroom_lava"), "auc_mean"])
+
+
+def test_no_runs_is_a_clean_error(tmp_path, capsys):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert report.main([str(empty)]) == 2
+    err = capsys.readouterr().err
+    assert str(empty) in err and err.count("\n") == 1
+    assert not (empty / "report").exists()
+    proc = run_module("infodist.report", str(tmp_path / "missing"), timeout=120)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert str(tmp_path / "missing") in proc.stderr
