@@ -1,8 +1,9 @@
 """Figures and tables of a finished experiment: ``python -m infodist.report DIR [--out OUTDIR]``.
 
 ``DIR`` is one run dir or a Hydra multirun dir (any depth). Runs are found by their
-``summary.json``; source runs also through the ``source_run`` paths of transfer runs (they
-live in the shared stage cache). ``OUTDIR`` (default ``DIR/report``) receives:
+``summary.json``; source runs also through the ``source_run`` paths of transfer runs and
+the curriculum's ``sources.json`` lists (they live in the shared stage cache).
+``OUTDIR`` (default ``DIR/report``) receives:
 
 * ``transfer.png`` (paper Fig. 4): greedy success vs transfer frames, a panel per target,
   mean line and min-max envelope over transfer seeds per method;
@@ -36,6 +37,7 @@ import pandas as pd  # noqa: E402
 from infodist.errors import InfodistError  # noqa: E402
 
 SUMMARY_NAME = "summary.json"
+SOURCES_NAME = "sources.json"  # the curriculum's list of every source seed of a job
 METRICS_NAME = "metrics.csv"
 REPORT_DIRNAME = "report"
 
@@ -125,13 +127,17 @@ class Run:
         return str(self.summary.get("stage", "single"))
 
 
-def find_summaries(root: Path) -> list[Path]:
-    """Every ``summary.json`` under ``root``, skipping earlier reports' ``report/`` dirs."""
+def find_files(root: Path, name: str) -> list[Path]:
+    """Every file ``name`` under ``root``, skipping earlier reports' ``report/`` dirs."""
     found = []
-    for path in sorted(root.glob(f"**/{SUMMARY_NAME}")):
+    for path in sorted(root.glob(f"**/{name}")):
         if REPORT_DIRNAME not in path.relative_to(root).parts[:-1]:
             found.append(path)
     return found
+
+
+def find_summaries(root: Path) -> list[Path]:
+    return find_files(root, SUMMARY_NAME)
 
 
 def read_metrics(path: Path) -> pd.DataFrame:
@@ -160,36 +166,56 @@ def load_run(run_dir: Path) -> Run | None:
     return Run(run_dir.resolve(), summary, read_metrics(run_dir / METRICS_NAME))
 
 
-def load_runs(root: Path) -> list[Run]:
-    runs = (load_run(path.parent) for path in find_summaries(root))
-    return [run for run in runs if run is not None]
+def load_runs(dirs: Iterable[Path]) -> list[Run]:
+    """The readable runs among ``dirs``, once per resolved path."""
+    runs: dict[Path, Run] = {}
+    for run_dir in dirs:
+        if run_dir.resolve() in runs:
+            continue
+        if not (run_dir / SUMMARY_NAME).exists():
+            note(f"source run {run_dir} not found (cache moved or deleted?)")
+            continue
+        run = load_run(run_dir)
+        if run is not None:
+            runs[run.path] = run
+    return list(runs.values())
 
 
-def linked_source_runs(transfer: Iterable[Run]) -> list[Run]:
+def linked_source_dirs(transfer: Iterable[Run]) -> list[Path]:
     """The source runs whose weights transfer runs loaded (``source_run``; null for random)."""
-    runs = []
-    for path in sorted(
-        {str(r.summary["source_run"]) for r in transfer if r.summary.get("source_run")}
-    ):
-        if (Path(path) / SUMMARY_NAME).exists():
-            run = load_run(Path(path))
-            if run is not None:
-                runs.append(run)
-        else:
-            note(f"source run {path} not found (cache moved or deleted?)")
-    return runs
+    return sorted({Path(r.summary["source_run"]) for r in transfer if r.summary.get("source_run")})
 
 
-def dedupe(runs: Iterable[Run]) -> list[Run]:
-    """First run per resolved path."""
-    seen: dict[Path, Run] = {}
-    for run in runs:
-        seen.setdefault(run.path, run)
-    return list(seen.values())
+def listed_source_dirs(root: Path) -> list[Path]:
+    """Every source seed named in the curriculum's ``sources.json`` files under ``root``.
+
+    ``source_run`` names only the best seed; these lists (``{"all": [{"run_dir": ...}]}``,
+    optional) give Figure 5 the other seeds too, and cover ``stage=source`` jobs, which
+    write no ``summary.json`` of their own.
+    """
+    dirs = set()
+    for path in find_files(root, SOURCES_NAME):
+        try:
+            listed = json.loads(path.read_text()).get("all", [])
+            dirs |= {Path(entry["run_dir"]) for entry in listed if entry.get("run_dir")}
+        except (OSError, json.JSONDecodeError, AttributeError, TypeError) as err:
+            note(f"ignoring unreadable {path} ({err})")
+    return sorted(dirs)
+
+
+def collect_runs(root: Path) -> list[Run]:
+    """Runs under ``root`` plus the source runs they point to (outside it, in the cache)."""
+    if not root.is_dir():
+        return []
+    found = load_runs(path.parent for path in find_summaries(root))
+    transfer = [r for r in found if r.stage == "transfer"]
+    linked = load_runs([*linked_source_dirs(transfer), *listed_source_dirs(root)])
+    seen = {r.path for r in found}
+    return found + [r for r in linked if r.path not in seen]
 
 
 def split_runs(runs: Sequence[Run]) -> tuple[list[Run], list[Run]]:
-    """(transfer runs, source-stage runs) found under DIR or through ``source_run``.
+    """(transfer runs, source-stage runs).
 
     Single runs count as source runs only on a source env (M1), as in Figure 5.
     """
@@ -198,7 +224,7 @@ def split_runs(runs: Sequence[Run]) -> tuple[list[Run], list[Run]]:
         str(r.summary["source_env"]) for r in transfer if r.summary.get("source_env")
     }
     sources = []
-    for run in dedupe([*runs, *linked_source_runs(transfer)]):
+    for run in runs:
         if run.stage == "source" or (run.stage == "single" and run.env in source_envs):
             sources.append(run)
         elif run.stage != "transfer":
@@ -642,7 +668,7 @@ def make_report(
     root: Path, out: Path, n_resamples: int = N_RESAMPLES, seed: int = BOOTSTRAP_SEED
 ) -> list[Path]:
     """Write every output the runs under ``root`` allow into ``out``; returns their paths."""
-    runs = load_runs(root) if root.is_dir() else []
+    runs = collect_runs(root)
     if not runs:
         raise NoRunsError(f"no runs ({SUMMARY_NAME}) found under {root}")
     transfer, sources = split_runs(runs)

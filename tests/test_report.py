@@ -170,10 +170,22 @@ def test_final_success_falls_back_to_summary(tmp_path):
 
 # -- the report end to end ----------------------------------------------------------------
 def test_sources_found_both_ways_and_deduplicated(multirun):
-    transfer, sources = report.split_runs(report.load_runs(multirun))
+    transfer, sources = report.split_runs(report.collect_runs(multirun))
     assert len(transfer) == 8
     found = sorted((r.method, r.seed) for r in sources)
     assert found == [("infodist", 0), ("infodist", 1), ("sparse", 0), ("sparse", 1)]
+
+
+def test_sources_listed_in_sources_json(tmp_path):
+    """A ``stage=source`` job leaves only ``sources.json``: its seeds are still found."""
+    cache = tmp_path / "cache"
+    seeds = [write_source(cache / f"explore-seed{s}", "explore", s) for s in (0, 1)]
+    job = tmp_path / "multirun" / "explore" / "multiroom_lava" / "seed0"
+    job.mkdir(parents=True)
+    listed = [{"seed": i, "run_dir": str(d)} for i, d in enumerate(seeds)]
+    (job / "sources.json").write_text(json.dumps({"best": listed[1], "all": listed}))
+    _, sources = report.split_runs(report.collect_runs(tmp_path / "multirun"))
+    assert sorted(r.seed for r in sources if r.method == "explore") == [0, 1]
 
 
 def test_report_files_and_numbers(multirun, tmp_path):
