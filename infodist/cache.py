@@ -17,6 +17,8 @@ from omegaconf import DictConfig, OmegaConf
 from infodist.trainer import SUMMARY_NAME, Trainer, comparable_config
 
 CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
+#: The ``stage`` a cached run's summary.json reports (infodist.report reads it).
+STAGE_OF_KIND = {"sources": "source", "teachers": "teacher"}
 
 
 def stage_key(cfg: DictConfig) -> str:
@@ -42,7 +44,7 @@ def cached_stage(cfg: DictConfig, kind: str) -> Path:
     with FileLock(str(run_dir / ".lock")):
         if not (run_dir / SUMMARY_NAME).exists():
             stage_cfg = OmegaConf.merge(cfg, {"run_dir": str(run_dir), "progress": False})
-            Trainer(stage_cfg).train()
+            Trainer(stage_cfg, summary_extra={"stage": STAGE_OF_KIND.get(kind, kind)}).train()
     return run_dir
 
 

@@ -282,8 +282,12 @@ class Trainer:
                 collector = self.make_collector()
                 tick = time.perf_counter()
                 for batch in collector:
+                    collected = time.perf_counter()
                     row = self._iteration(batch, buffer)
-                    train_seconds += time.perf_counter() - tick
+                    done = time.perf_counter()
+                    row["time/collect_s"] = collected - tick
+                    row["time/update_s"] = done - collected
+                    train_seconds += done - tick
                     row["time/fps"] = (self.ctx.frames - start_frames) / train_seconds
                     if next_eval and self.ctx.frames >= next_eval:
                         self._record_eval(row)
@@ -332,7 +336,7 @@ class Trainer:
             logger.close()
 
     def _iteration(self, batch: TensorDictBase, buffer) -> dict[str, Any]:
-        """One PPO iteration on a collected [num_envs, num_steps] batch."""
+        """One PPO iteration on a collected batch: hooks, transforms, GAE, PPO epochs."""
         row: dict[str, Any] = {}
         for hook in self.method.hooks:
             row.update(hook.on_collected(batch, self.ctx))

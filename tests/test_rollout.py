@@ -40,7 +40,6 @@ def test_fast_and_plain_paths_give_the_same_batches(make_cfg, env):
 
 def test_fast_path_keeps_the_learning_curve(make_cfg, tmp_path):
     """Speed work must not change learning: identical metrics with either collection path."""
-    drop = {"time/fps", "time/wall"}
     rows = []
     for fast in (True, False):
         run_dir = tmp_path / f"fast-{fast}"
@@ -48,7 +47,7 @@ def test_fast_path_keeps_the_learning_curve(make_cfg, tmp_path):
         Trainer(cfg).train()
         text = (run_dir / "metrics.csv").read_text().splitlines()
         header = text[0].split(",")
-        keep = [i for i, name in enumerate(header) if name not in drop]
+        keep = [i for i, name in enumerate(header) if not name.startswith("time/")]
         rows.append([[line.split(",")[i] for i in keep] for line in text])
     assert len(rows[0]) == 5
     assert rows[0] == rows[1]

@@ -43,17 +43,23 @@ def test_ppo_learns_one_room_task(make_cfg, tmp_path):
 
 
 def test_same_seed_same_metrics(make_cfg, tmp_path):
-    drop = {"time/fps", "time/wall"}
     runs = []
     for name in ("a", "b"):
         run_dir = tmp_path / name
         Trainer(make_cfg("total_frames=512", run_dir=run_dir)).train()
-        runs.append([{k: v for k, v in r.items() if k not in drop} for r in read_metrics(run_dir)])
+        runs.append(
+            [
+                {k: v for k, v in r.items() if not k.startswith("time/")}
+                for r in read_metrics(run_dir)
+            ]
+        )
     assert len(runs[0]) == 4
     assert runs[0] == runs[1]
     other = tmp_path / "c"
     Trainer(make_cfg("total_frames=512", "seed=1", run_dir=other)).train()
-    changed = [{k: v for k, v in r.items() if k not in drop} for r in read_metrics(other)]
+    changed = [
+        {k: v for k, v in r.items() if not k.startswith("time/")} for r in read_metrics(other)
+    ]
     assert changed != runs[0]
 
 
