@@ -161,3 +161,17 @@ def test_resume_refuses_a_different_config(make_cfg, tmp_path):
     Trainer(make_cfg(run_dir=run_dir)).train()
     with pytest.raises(CheckpointError, match="lr"):
         Trainer(make_cfg("lr=0.5", run_dir=run_dir))
+
+
+@pytest.mark.parametrize("logger", ["tensorboard", "wandb"])
+def test_optional_logger_backends(make_cfg, tmp_path, monkeypatch, logger):
+    monkeypatch.setenv("WANDB_MODE", "disabled")
+    run_dir = tmp_path / "run"
+    Trainer(make_cfg(f"logger={logger}", run_dir=run_dir)).train()
+    assert (run_dir / "metrics.csv").exists()
+    if logger == "tensorboard":
+        assert list((run_dir / "tensorboard").glob("events.out.tfevents.*"))
+    else:
+        import wandb
+
+        assert wandb.run is None, "wandb.finish() must close the run (multirun safety)"

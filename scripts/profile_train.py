@@ -1,0 +1,48 @@
+"""Where a training run spends its time: section timings and a cProfile summary.
+
+    python scripts/profile_train.py [overrides ...]      (e.g. fast_rollout=false)
+
+Prints the mean per-iteration collection and update seconds from metrics.csv and the
+functions with the most cumulative time, for docs/benchmarks.md.
+"""
+
+from __future__ import annotations
+
+import cProfile
+import csv
+import io
+import pstats
+import sys
+import tempfile
+from pathlib import Path
+
+from infodist.config import compose
+from infodist.trainer import Trainer
+
+
+def main(overrides: list[str]) -> None:
+    with tempfile.TemporaryDirectory() as run_dir:
+        cfg = compose([
+            f"run_dir={run_dir}", "total_frames=40960", "eval.every_frames=0",
+            "eval.episodes=1", "progress=false", *overrides,
+        ])
+        trainer = Trainer(cfg)
+        profiler = cProfile.Profile()
+        profiler.enable()
+        summary = trainer.train()
+        profiler.disable()
+        with open(Path(run_dir) / "metrics.csv", newline="") as handle:
+            rows = list(csv.DictReader(handle))[1:]
+    collect = sum(float(r["time/collect_s"]) for r in rows) / len(rows)
+    update = sum(float(r["time/update_s"]) for r in rows) / len(rows)
+    frames = cfg.num_envs * cfg.num_steps
+    print(f"overrides: {' '.join(overrides) or '(defaults)'}; {frames} frames per iteration")
+    print(f"fps under the profiler: {summary['fps']:.0f}")
+    print(f"per iteration: collect {collect:.3f} s, update {update:.3f} s (profiled)")
+    out = io.StringIO()
+    pstats.Stats(profiler, stream=out).sort_stats("cumulative").print_stats(30)
+    print(out.getvalue())
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
