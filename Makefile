@@ -38,5 +38,9 @@ bench: $(STAMP)
 	$(PY) -m pip install --quiet -e ".[bench]"
 	$(PY) -m infodist.bench $(ARGS)
 
+## The study at reduced budgets (hours on 2 cores; resumable): results/paper-small/.
+reproduce-small: $(STAMP)
+	PY=$(PY) bash scripts/reproduce_small.sh
+
 clean:
 	rm -rf runs multirun outputs .pytest_cache

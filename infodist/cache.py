@@ -58,7 +58,15 @@ def with_method(cfg: DictConfig, method: str, **overrides) -> DictConfig:
 
 def cached_teacher(cfg: DictConfig, frames: int, env: DictConfig | None = None) -> Path:
     """Checkpoint of a plain-PPO ("sparse") agent on ``env`` (default: ``cfg.env``)."""
-    teacher_cfg = with_method(cfg, "sparse", total_frames=int(frames))
+    # Analysis off and no init: the teacher of seed s is one cached run for every method
+    # (and, for seed 0, the same run as the feature-rank expert).
+    teacher_cfg = with_method(
+        cfg,
+        "sparse",
+        total_frames=int(frames),
+        init_from=None,
+        analysis={"visitation": False, "feature_rank_every": 0},
+    )
     if env is not None:
         OmegaConf.update(teacher_cfg, "env", env, merge=False)
     return cached_stage(teacher_cfg, "teachers") / "checkpoint.pt"

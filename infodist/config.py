@@ -48,7 +48,10 @@ class CurriculumConfig:
     source_seeds: int = 3
     source_frames: int = 200_000  # budget of each source run
     transfer_frames: int = 300_000  # budget of the transfer run on the target
+    # per-target budgets that replace transfer_frames, e.g. {multiroom_key: 1000000}
+    transfer_budgets: dict[str, int] = field(default_factory=dict)
     eval_every: int = 20_480  # greedy evaluation period during transfer
+    eval_episodes: int = 200  # fresh layouts per evaluation during transfer
     source_analysis: bool = True  # log feature rank and visitation in source stages
     analysis_every: int = 20_480  # feature-rank period in source stages
 

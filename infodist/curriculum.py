@@ -65,12 +65,17 @@ def run_sources(cfg: DictConfig, train: bool) -> list[dict[str, Any]]:
 
 def transfer_config(cfg: DictConfig, init_from: str | None) -> DictConfig:
     """Plain PPO on the target env, initialised from the chosen source weights."""
+    budgets = cfg.curriculum.transfer_budgets
     return with_method(
         cfg,
         "sparse",
-        total_frames=cfg.curriculum.transfer_frames,
+        total_frames=budgets.get(cfg.env.name, cfg.curriculum.transfer_frames),
         init_from=init_from,
-        eval={"every_frames": cfg.curriculum.eval_every, "at_start": True},
+        eval={
+            "every_frames": cfg.curriculum.eval_every,
+            "episodes": cfg.curriculum.eval_episodes,
+            "at_start": True,
+        },
         analysis={"visitation": False, "feature_rank_every": 0},
     )
 
