@@ -204,6 +204,10 @@ def measure(spec: dict[str, Any], threads: int | None = None) -> dict[str, float
 
 
 # -- the table --------------------------------------------------------------------------------
+#: Bench-only overrides: InfODist's demonstrations come from the exact oracle, so the timed
+#: loop (proximity inference + online refits + PPO) needs no teacher to be trained first.
+METHOD_EXTRAS = {"infodist": ["method.demonstrator=oracle"]}
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="multiroom_n2")
@@ -245,7 +249,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     rows = [("raw: random actions, 1 process", raw), ("raw, minigrid's own gen_obs", raw_minigrid)]
     for method in args.methods.split(","):
-        extra = [f"num_steps={args.num_steps}"]
+        extra = [f"num_steps={args.num_steps}", *METHOD_EXTRAS.get(method, [])]
         rows.append(
             (
                 f"ours: `method={method}`",

@@ -48,7 +48,8 @@ class TrainingHook:
     """Base class: every method is free to override any subset of these."""
 
     def setup(self, ctx: TrainContext) -> None:
-        """Called once after the model, loss and optimiser exist (and after a resume)."""
+        """Called once after the model, loss and optimiser exist. On a resume the trainer
+        calls ``load_state_dict`` first, so ``setup`` can skip work the state restores."""
 
     def wrap_policy(self, policy: TensorDictModuleBase, ctx: TrainContext) -> TensorDictModuleBase:
         """Return the module the collector acts with (a roll-in guide wraps the learner)."""

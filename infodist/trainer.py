@@ -135,6 +135,7 @@ class Trainer:
     """A resumable PPO stage writing ``metrics.csv``, ``checkpoint.pt``, ``summary.json``."""
 
     def __init__(self, cfg: DictConfig, summary_extra: dict[str, Any] | None = None) -> None:
+        setup_start = time.perf_counter()
         validate(cfg)
         self.cfg = cfg
         self.summary_extra = summary_extra or {}
@@ -162,6 +163,8 @@ class Trainer:
         self.resumed = self._maybe_resume()
         for hook in self.method.hooks:
             hook.setup(self.ctx)
+        #: Method set-up (a teacher, demonstrations, pre-training) is not in fps or wall time.
+        self.setup_seconds = time.perf_counter() - setup_start
 
     # -- checkpoints ------------------------------------------------------------------------
     def _maybe_resume(self) -> bool:
@@ -313,6 +316,7 @@ class Trainer:
                 "updates": self.ctx.updates,
                 "wall_time_s": time.perf_counter() - wall_start,
                 "train_time_s": train_seconds,
+                "setup_time_s": self.setup_seconds,
                 "fps": (self.ctx.frames - start_frames) / train_seconds if train_seconds else None,
                 "final_success": final["success_rate"],
                 "final_return": final["mean_return"],

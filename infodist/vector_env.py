@@ -9,7 +9,7 @@ needs no extra transforms on the hot path.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from functools import partial
 
 import gymnasium as gym
@@ -169,17 +169,3 @@ class MiniGridVecEnv(EnvBase):
     def close(self, *, raise_if_closed: bool = True) -> None:
         self._vec.close()
         super().close(raise_if_closed=raise_if_closed)
-
-
-def random_actions(num_envs: int, rng: np.random.Generator) -> np.ndarray:
-    """Uniform random MiniGrid actions, for raw-rate benchmarks."""
-    return rng.integers(0, NUM_ACTIONS, size=num_envs)
-
-
-__all__: Sequence[str] = [
-    "NUM_ACTIONS",
-    "MiniGridVecEnv",
-    "make_gym_vector_env",
-    "random_actions",
-    "worker_seeds",
-]

@@ -1,6 +1,6 @@
 """Gather finished runs into a results table and a curves CSV.
 
-Usage: python -m scripts.collect_runs --out results/infodist_m1 LABEL=RUN_GROUP [...]
+Usage: python -m scripts.collect_runs --out results/infodist_m1 --group LABEL RUN_GROUP [...]
 
 A run group is a directory of ``seed<S>/`` run dirs (e.g. ``runs/infodist/multiroom_n2/default``).
 Writes ``<out>/curves.csv`` (method, seed, frames, eval_success: every periodic greedy evaluation
@@ -58,13 +58,14 @@ def table_row(label: str, run: Path) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True, help="folder for curves.csv")
-    parser.add_argument("groups", nargs="+", help="LABEL=RUN_GROUP")
+    parser.add_argument(
+        "--group", nargs=2, action="append", required=True, metavar=("LABEL", "RUN_GROUP")
+    )
     args = parser.parse_args()
     curves: list[dict[str, object]] = []
     print("| method | seed | frames to 0.9 greedy success | final success | wall time (s) | fps |")
     print("|---|---|---|---|---|---|")
-    for item in args.groups:
-        label, _, group = item.partition("=")
+    for label, group in args.group:
         for run in seed_dirs(Path(group)):
             curves.extend(curve_rows(label, run))
             print(table_row(label, run))

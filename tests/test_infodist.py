@@ -33,6 +33,7 @@ SMALL = (
     "method.demo_actions=sample",
     "method.demo_count=2",
     "method.demo_max_episodes=200",
+    "method.reward_norm=true",  # so that the normaliser's state is checked too
 )
 
 
@@ -70,14 +71,10 @@ def test_method_keys_reach_the_hook_and_transforms_share_the_ensemble(tmp_path):
     assert (hook.delta, hook.lam, len(hook.ensemble.members)) == (0.9, 0.0, 2)
     assert hook.success_buffer.capacity == 50 and hook.demonstrator == "oracle"
     transforms = make_method(cfg).batch_transforms
-    assert [type(t) for t in transforms] == [
-        ProximityReward,
-        UncertaintyPenalty,
-        ReturnNormalization,
-    ]
+    assert [type(t) for t in transforms] == [ProximityReward, UncertaintyPenalty]
     assert transforms[0].ensemble is transforms[1].ensemble
-    off = make_method(infodist_cfg(tmp_path, "method.reward_norm=false")).batch_transforms
-    assert [type(t) for t in off] == [ProximityReward, UncertaintyPenalty]
+    on = make_method(infodist_cfg(tmp_path, "method.reward_norm=true")).batch_transforms
+    assert [type(t) for t in on] == [ProximityReward, UncertaintyPenalty, ReturnNormalization]
 
 
 def test_student_successes_get_discounted_targets_and_failures_zero(tmp_path):

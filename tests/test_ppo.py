@@ -41,7 +41,7 @@ def test_shared_encoder_loss_matches_two_pass_loss():
     )
     reference.set_keys(sample_log_prob="action_log_prob")
     out_fast, out_ref = fast(minibatch()), reference(minibatch())
-    for key in out_ref:
+    for key in out_ref.keys():  # noqa: SIM118 (iterating a TensorDict yields rows)
         torch.testing.assert_close(out_fast[key], out_ref[key])
     params = list(model.parameters())
     grads_fast = torch.autograd.grad(loss_total(out_fast), params)

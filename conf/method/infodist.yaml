@@ -29,11 +29,11 @@ buffer_size: 10000        # student success / failure states kept (FIFO, each)
 agent_success_fraction: 0.5  # share of the success samples from the student (rest: demos)
 min_failures: 128         # online updates start once the failure buffer holds this many states
 
-# Divide the reward by a running std of discounted returns (goal_prox's pf_reward_norm).
-# Default true, as in goal_prox: the raw progress reward is ~1-delta = 0.05 per step, small
-# against PPO's entropy bonus (0.01), and its scale drifts as f is refit; results/infodist_m1
-# has the measured comparison.
-reward_norm: true
+# Divide the reward by a running std of discounted returns (goal_prox's pf_reward_norm: true).
+# Default false here: on M1 the raw reward already has the sparse task's scale (an episode sums
+# to ~f(goal) - f(s_0) = 1 - 0.95^10 ~ 0.4), and with normalisation greedy success reached 0.9
+# later on all three seeds (102k/164k/102k frames vs 61k/143k/82k without; results/infodist_m1).
+reward_norm: false
 
 hooks:
   - _target_: infodist.methods.infodist.InfODistHook

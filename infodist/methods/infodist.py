@@ -87,7 +87,7 @@ class InfODistHook(TrainingHook):
         buffer_size: int = 10_000,
         agent_success_fraction: float = 0.5,
         min_failures: int = 128,
-        reward_norm: bool = True,
+        reward_norm: bool = False,
         gamma: float = 0.99,
     ) -> None:
         if demonstrator not in DEMONSTRATORS:
