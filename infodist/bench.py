@@ -20,8 +20,6 @@ from datetime import date
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 
 # -- measurements (each runs in a child process) ---------------------------------------------
 class PeakMemory:
@@ -68,27 +66,14 @@ def measure_raw(
     from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
     from infodist.envs import make_env
-    from infodist.vector_env import NUM_ACTIONS, make_gym_vector_env
+    from infodist.vector_env import make_gym_vector_env, random_action_rate
 
     if fast_obs:
         vec = make_gym_vector_env(env, num_envs, num_workers)
     else:
         fns = [partial(make_env, env, fast_obs=False)] * num_envs
         vec = SyncVectorEnv(fns, copy=False, autoreset_mode=AutoresetMode.DISABLED)
-    rng = np.random.default_rng(0)
-    vec.reset(seed=list(range(num_envs)))
-    steps, start = 0, None
-    while steps < frames + warmup:
-        if start is None and steps >= warmup:
-            start, steps = time.perf_counter(), 0
-        _, _, terminated, truncated, _ = vec.step(rng.integers(0, NUM_ACTIONS, num_envs))
-        done = terminated | truncated
-        if done.any():
-            vec.reset(options={"reset_mask": done})
-        steps += num_envs
-    rate = steps / (time.perf_counter() - start)
-    vec.close()
-    return rate
+    return random_action_rate(vec, frames, warmup)
 
 
 def measure_ours(
@@ -207,6 +192,7 @@ def measure(spec: dict[str, Any], threads: int | None = None) -> dict[str, float
 #: Bench-only overrides: InfODist's demonstrations come from the exact oracle, so the timed
 #: loop (proximity inference + online refits + PPO) needs no teacher to be trained first.
 METHOD_EXTRAS = {"infodist": ["method.demonstrator=oracle"]}
+
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

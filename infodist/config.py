@@ -75,6 +75,7 @@ class TrainConfig(PPOConfig):
     device: str = "cpu"
     fast_rollout: bool = True  # numpy collection loop; False = TorchRL's Collector (same data)
     progress: bool = True  # tqdm bar on stderr
+    raw_fps_frames: int = 16_384  # random-action frames timed first (summary: fps_over_raw)
     run_dir: str = "."  # filled in by Hydra with the job's output directory
     cache_dir: str = "cache"  # finished teachers / source stages shared between jobs
     init_from: str | None = None  # checkpoint whose model weights initialise this stage

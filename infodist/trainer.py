@@ -38,7 +38,12 @@ from infodist.models import make_actor_critic
 from infodist.policy import GreedyPolicy
 from infodist.ppo import make_gae, make_minibatch_buffer, ppo_update
 from infodist.rollout import FastRollout
-from infodist.vector_env import NUM_ACTIONS, MiniGridVecEnv
+from infodist.vector_env import (
+    NUM_ACTIONS,
+    MiniGridVecEnv,
+    make_gym_vector_env,
+    random_action_rate,
+)
 
 SUMMARY_NAME = "summary.json"
 logging.getLogger("torchrl").setLevel(logging.WARNING)
@@ -224,6 +229,19 @@ class Trainer:
         ):
             self.frames_to_threshold = self.ctx.frames
 
+    def raw_env_rate(self) -> float | None:
+        """Random-action steps/s of a twin of the training vector env: this run's ceiling.
+
+        Its own env instance and numpy RNG, so training is unaffected; ``raw_fps_frames=0``
+        skips it.
+        """
+        frames = self.cfg.raw_fps_frames
+        if not frames:
+            return None
+        cfg = self.cfg
+        vec = make_gym_vector_env(cfg.env.name, cfg.num_envs, cfg.num_workers, cfg.env.full_obs)
+        return random_action_rate(vec, frames)
+
     # -- the loop ---------------------------------------------------------------------------
     def _env_seed(self) -> int:
         """First-run layouts come from ``cfg.seed``; a resume draws a fresh, fixed stream."""
@@ -268,6 +286,7 @@ class Trainer:
         summary_path = self.run_dir / SUMMARY_NAME
         if self.ctx.frames >= cfg.total_frames and summary_path.exists():
             return json.loads(summary_path.read_text())
+        raw_fps = self.raw_env_rate()
         logger = ExperimentLogger(cfg, self.run_dir, self.ctx.updates if self.resumed else None)
         buffer = make_minibatch_buffer(cfg.num_envs * cfg.num_steps, self.ppo.minibatch_size)
         start_frames = self.ctx.frames
@@ -307,6 +326,8 @@ class Trainer:
             ):
                 self.frames_to_threshold = self.ctx.frames
             self.save_checkpoint()
+            trained = self.ctx.frames - start_frames
+            summary_fps = trained / train_seconds if train_seconds else None
             summary = {
                 "method": cfg.method.name,
                 "env": cfg.env.name,
@@ -317,7 +338,9 @@ class Trainer:
                 "wall_time_s": time.perf_counter() - wall_start,
                 "train_time_s": train_seconds,
                 "setup_time_s": self.setup_seconds,
-                "fps": (self.ctx.frames - start_frames) / train_seconds if train_seconds else None,
+                "raw_env_fps": raw_fps,
+                "fps_over_raw": (summary_fps / raw_fps) if summary_fps and raw_fps else None,
+                "fps": summary_fps,
                 "final_success": final["success_rate"],
                 "final_return": final["mean_return"],
                 "final_length": final["mean_length"],

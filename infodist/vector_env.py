@@ -9,6 +9,7 @@ needs no extra transforms on the hot path.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from functools import partial
 
@@ -169,3 +170,24 @@ class MiniGridVecEnv(EnvBase):
     def close(self, *, raise_if_closed: bool = True) -> None:
         self._vec.close()
         super().close(raise_if_closed=raise_if_closed)
+
+
+def random_action_rate(vec: gym.vector.VectorEnv, frames: int, warmup: int = 0) -> float:
+    """Env steps/s of ``vec`` (autoreset off) under uniform random actions: the ceiling
+    any training loop over the same vector env can approach. ``vec`` is closed after."""
+    rng = np.random.default_rng(0)
+    n = vec.num_envs
+    try:
+        vec.reset(seed=list(range(n)))
+        steps, start = 0, time.perf_counter()
+        while steps < frames + warmup:
+            if warmup and steps >= warmup:
+                start, steps, warmup = time.perf_counter(), 0, 0
+            _, _, terminated, truncated, _ = vec.step(rng.integers(0, NUM_ACTIONS, n))
+            done = terminated | truncated
+            if done.any():
+                vec.reset(options={"reset_mask": done})
+            steps += n
+        return steps / (time.perf_counter() - start)
+    finally:
+        vec.close()

@@ -24,6 +24,7 @@ TINY = (
     "eval.every_frames=0",
     "progress=false",
     "torch_threads=1",
+    "raw_fps_frames=0",
 )
 
 

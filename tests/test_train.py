@@ -65,9 +65,11 @@ def test_same_seed_same_metrics(make_cfg, tmp_path):
 
 def test_outputs_and_evaluation_round_trip(make_cfg, tmp_path):
     run_dir = tmp_path / "run"
-    summary = Trainer(make_cfg(run_dir=run_dir)).train()
+    summary = Trainer(make_cfg("raw_fps_frames=512", run_dir=run_dir)).train()
     written = json.loads((run_dir / "summary.json").read_text())
     assert written == summary
+    assert summary["raw_env_fps"] > 0
+    assert summary["fps_over_raw"] == pytest.approx(summary["fps"] / summary["raw_env_fps"])
     for key in ("frames", "wall_time_s", "fps", "final_success", "frames_to_threshold"):
         assert key in summary
     header = read_metrics(run_dir)[0].keys()
