@@ -22,10 +22,16 @@ from infodist.trainer import Trainer
 
 def main(overrides: list[str]) -> None:
     with tempfile.TemporaryDirectory() as run_dir:
-        cfg = compose([
-            f"run_dir={run_dir}", "total_frames=40960", "eval.every_frames=0",
-            "eval.episodes=1", "progress=false", *overrides,
-        ])
+        cfg = compose(
+            [
+                f"run_dir={run_dir}",
+                "total_frames=40960",
+                "eval.every_frames=0",
+                "eval.episodes=1",
+                "progress=false",
+                *overrides,
+            ]
+        )
         trainer = Trainer(cfg)
         profiler = cProfile.Profile()
         profiler.enable()
