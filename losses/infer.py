@@ -32,7 +32,7 @@ def infer_penalty(
 ) -> torch.Tensor:
     """``alpha * E_x sum_i (g_i(phi(x)) - beta * g_i0(phi_0(x)))^2`` over a [N, k] batch.
 
-    Summed over the k heads (timoklein/infer averages them instead: its alpha is ours / k).
+    Summed over the k heads (timoklein/infer averages them instead: its alpha is k times ours).
     """
     error = predictions - beta * initial_predictions.detach()
     return alpha * error.pow(2).sum(-1).mean()

@@ -50,9 +50,14 @@ def test_penalty_equals_its_formula():
 
 
 def test_heads_and_targets_are_frozen_copies_of_the_initial_network(make_cfg):
-    trainer = Trainer(make_cfg("method=capacity", "method.k=3", "total_frames=256"))
+    cfg = make_cfg("method=capacity", "method.k=3", "total_frames=256")
+    trainer = Trainer(cfg)
     loss = trainer.loss_module
-    assert loss.heads.out_features == 3 and loss.beta == 100.0 and loss.alpha == 0.1
+    assert (loss.heads.out_features, loss.beta, loss.alpha) == (
+        3,
+        cfg.method.beta,
+        cfg.method.alpha,
+    )
     frozen = [*loss.initial_features.parameters(), *loss.initial_heads.parameters()]
     assert frozen and not any(p.requires_grad for p in frozen)
     live = {p.data_ptr() for p in trainer.model.parameters()}

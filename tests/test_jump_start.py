@@ -145,9 +145,11 @@ def test_cached_guide_is_trained_once_and_leaves_the_run_reproducible(make_cfg, 
     assert len(list((cache / "teachers").iterdir())) == 1
     Trainer(cfg("b")).train()  # reuses it
     assert len(list((cache / "teachers").iterdir())) == 1
-    drop = {"time/fps", "time/wall"}
     rows = [
-        [{k: v for k, v in r.items() if k not in drop} for r in read_metrics(tmp_path / name)]
+        [
+            {k: v for k, v in r.items() if not k.startswith("time/")}
+            for r in read_metrics(tmp_path / name)
+        ]
         for name in ("a", "b")
     ]
     assert rows[0] == rows[1]

@@ -1,11 +1,15 @@
 # InFeR ("Capacity", Lyle et al. 2022): PPO plus a regression of k linear heads on the
 # critic's penultimate features onto beta x the outputs of the frozen initial network
-# (losses/infer.py). Defaults are Lyle et al.'s; the M1 sweep is results/baselines/infer_sweep.md.
+# (losses/infer.py). Like the paper, we tuned beta and alpha on M1 for performance
+# comparable to plain PPO (results/baselines/infer_sweep.md): Lyle et al.'s beta = 100
+# (and 175) inflates the shared encoder's output ~10x, saturates the tanh layers and the
+# policy never learns, for every alpha tried; beta = 10, alpha = 0.01 is the strongest
+# amplification of our grid with which all three M1 seeds still reach 0.9.
 name: capacity
 source_stage: true
-k: 10          # auxiliary linear heads on critic_features
-beta: 100.0    # amplification of the initial network's head outputs
-alpha: 0.1     # weight of the InFeR term (summed over heads, mean over states)
+k: 10          # auxiliary linear heads on critic_features (Lyle et al.)
+beta: 10.0     # amplification of the initial network's head outputs (Lyle et al.: 100)
+alpha: 0.01    # weight of the InFeR term, summed over heads, mean over states (Lyle: 0.1)
 hooks: []
 batch_transforms: []
 loss:

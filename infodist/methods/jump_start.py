@@ -37,7 +37,7 @@ class JumpStart(TrainingHook):
 
     def __init__(
         self, max_horizon: int = 10, guide: str | None = None, guide_frames: int = 200_000
-    ):
+    ) -> None:
         self.roll_in = JumpStartRollIn(max_horizon)
         self.guide = guide
         self.guide_frames = int(guide_frames)
