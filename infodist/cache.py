@@ -11,9 +11,11 @@ import hashlib
 import json
 from pathlib import Path
 
+import torch
 from filelock import FileLock
 from omegaconf import DictConfig, OmegaConf
 
+from infodist.checkpoint import rng_state, set_rng_state
 from infodist.trainer import SUMMARY_NAME, Trainer, comparable_config
 
 CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
@@ -38,13 +40,23 @@ def stage_dir(cfg: DictConfig, kind: str) -> Path:
 
 
 def cached_stage(cfg: DictConfig, kind: str) -> Path:
-    """Run (or resume, or reuse) the stage ``cfg`` describes; returns its run directory."""
+    """Run (or resume, or reuse) the stage ``cfg`` describes; returns its run directory.
+
+    Training a stage in-process reseeds and draws from the global RNGs; they are restored
+    afterwards, so a caller's run is the same whether the stage was cached or trained.
+    """
     run_dir = stage_dir(cfg, kind)
     run_dir.mkdir(parents=True, exist_ok=True)
     with FileLock(str(run_dir / ".lock")):
         if not (run_dir / SUMMARY_NAME).exists():
             stage_cfg = OmegaConf.merge(cfg, {"run_dir": str(run_dir), "progress": False})
-            Trainer(stage_cfg, summary_extra={"stage": STAGE_OF_KIND.get(kind, kind)}).train()
+            state, threads = rng_state(), torch.get_num_threads()
+            try:
+                extra = {"stage": STAGE_OF_KIND.get(kind, kind)}
+                Trainer(stage_cfg, summary_extra=extra).train()
+            finally:
+                set_rng_state(state)
+                torch.set_num_threads(threads)
     return run_dir
 
 

@@ -96,7 +96,8 @@ def ppo_update(
     buffer.extend(batch.reshape(-1).exclude(*COLLECTION_ONLY_KEYS))
     sums: dict[str, float] = defaultdict(float)
     count = 0
-    params = [p for group in optimizer.param_groups for p in group["params"]]
+    # Each parameter group is clipped on its own (ITER clips teacher and student apart).
+    groups = [group["params"] for group in optimizer.param_groups]
     minibatches = -(-batch.numel() // cfg.minibatch_size)
     for _ in range(cfg.epochs):
         for _ in range(minibatches):
@@ -105,7 +106,9 @@ def ppo_update(
             total = loss_total(losses)
             optimizer.zero_grad(set_to_none=True)
             total.backward()
-            grad_norm = torch.nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
+            grad_norm = sum(
+                torch.nn.utils.clip_grad_norm_(params, cfg.max_grad_norm) for params in groups
+            )
             optimizer.step()
             for key, value in losses.items():
                 if value.numel() == 1:

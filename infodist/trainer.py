@@ -85,6 +85,14 @@ def make_loss(cfg: DictConfig, model):
     return factory(model=model, ppo=ppo_config(cfg))
 
 
+def optimizer_groups(loss_module) -> list[dict[str, Any]]:
+    """A loss with several networks names its groups (``param_groups()``), each clipped on
+    its own by ``ppo_update``; otherwise all its parameters form one group."""
+    if hasattr(loss_module, "param_groups"):
+        return loss_module.param_groups()
+    return [{"params": list(loss_module.parameters())}]
+
+
 def set_torch_threads(requested: int) -> int:
     threads = requested or min(2, os.cpu_count() or 1)
     torch.set_num_threads(threads)
@@ -160,7 +168,7 @@ class Trainer:
         self.method = make_method(cfg)
         self.loss_module = make_loss(cfg, self.model)
         self.optimizer = torch.optim.Adam(
-            self.loss_module.parameters(), lr=self.ppo.lr, eps=self.ppo.adam_eps
+            optimizer_groups(self.loss_module), lr=self.ppo.lr, eps=self.ppo.adam_eps
         )
         self.gae = make_gae(self.model, self.ppo)
         self.ctx = TrainContext(cfg, self.model, self.loss_module, self.optimizer, self.run_dir)
@@ -182,6 +190,10 @@ class Trainer:
         self.optimizer.load_state_dict(state["optimizer"])
         for hook, hook_state in zip(self.method.hooks, state["hooks"], strict=True):
             hook.load_state_dict(hook_state)
+        for transform, transform_state in zip(
+            self.method.batch_transforms, state["batch_transforms"], strict=True
+        ):
+            transform.load_state_dict(transform_state)
         self.ctx.frames, self.ctx.updates = state["frames"], state["updates"]
         self.frames_to_threshold = state.get("frames_to_threshold")
         set_rng_state(state["rng"])
@@ -194,6 +206,7 @@ class Trainer:
                 "loss": self.loss_module.state_dict(),
                 "optimizer": self.optimizer.state_dict(),
                 "hooks": [hook.state_dict() for hook in self.method.hooks],
+                "batch_transforms": [t.state_dict() for t in self.method.batch_transforms],
                 "frames": self.ctx.frames,
                 "updates": self.ctx.updates,
                 "frames_to_threshold": self.frames_to_threshold,

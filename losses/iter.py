@@ -104,6 +104,15 @@ class ITERLoss(LossModule):
         self.student_gae(view)
         batch.set(STUDENT_KEY, view.select(*TARGET_KEYS))
 
+    def param_groups(self) -> list[dict]:
+        """Teacher and student as separate optimiser groups: rl-iter clips each network's
+        gradient norm on its own (``infodist.ppo.ppo_update`` clips per group)."""
+        teacher = list(self.teacher_model.parameters())
+        student = list(self.student_model.parameters())
+        ids = {id(p) for p in teacher + student}
+        assert ids == {id(p) for p in self.parameters()}, "ITER has params outside both nets"
+        return [{"params": teacher}, {"params": student}]
+
     @torch.no_grad()
     def promote_student(self) -> None:
         """Hot-swap: the student's weights go into the live model the collector acts with."""

@@ -15,7 +15,7 @@ from tensordict import TensorDictBase
 from torchrl.envs import Transform
 
 from infodist.cache import cached_teacher
-from infodist.checkpoint import load_checkpoint, rng_state, set_rng_state
+from infodist.checkpoint import load_checkpoint
 from infodist.hooks import TRAIN_MASK_KEY, TrainContext, TrainingHook
 from infodist.policy import model_from_checkpoint
 from transforms.jump_start import GUIDE_STEP_KEY, JumpStartRollIn
@@ -25,11 +25,7 @@ def guide_checkpoint(ctx: TrainContext, guide: str | None, guide_frames: int) ->
     """``guide`` if given, else the cached sparse teacher (global RNG streams untouched)."""
     if guide:
         return Path(guide)
-    state = rng_state()  # training a teacher in-process reseeds and draws from them
-    try:
-        return cached_teacher(ctx.cfg, guide_frames)
-    finally:
-        set_rng_state(state)
+    return cached_teacher(ctx.cfg, guide_frames)
 
 
 class JumpStart(TrainingHook):
