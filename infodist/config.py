@@ -52,6 +52,9 @@ class CurriculumConfig:
     transfer_budgets: dict[str, int] = field(default_factory=dict)
     eval_every: int = 20_480  # greedy evaluation period during transfer
     eval_episodes: int = 200  # fresh layouts per evaluation during transfer
+    # PPO hyper-parameters of the transfer stage that differ from the source's, e.g.
+    # {normalize_advantage: true}; empty = the same plain PPO as the source stage
+    transfer_ppo: dict[str, Any] = field(default_factory=dict)
     source_analysis: bool = True  # log feature rank and visitation in source stages
     analysis_every: int = 20_480  # feature-rank period in source stages
 

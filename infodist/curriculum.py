@@ -69,6 +69,7 @@ def transfer_config(cfg: DictConfig, init_from: str | None) -> DictConfig:
     return with_method(
         cfg,
         "sparse",
+        **cfg.curriculum.transfer_ppo,
         total_frames=budgets.get(cfg.env.name, cfg.curriculum.transfer_frames),
         init_from=init_from,
         eval={
