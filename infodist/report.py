@@ -508,14 +508,17 @@ def save_figure(fig, axes: Sequence, path: Path) -> None:
         for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
             handles.setdefault(label.split(" (n=")[0], handle)
     labels = ordered(handles, METHOD_ORDER)
+    # A narrow (one-panel) figure wraps the legend onto more rows instead of clipping it.
+    columns = max(1, min(len(labels), 7, int(fig.get_figwidth() // 1.5)))
+    rows = -(-len(labels) // columns)
     fig.legend(
         [handles[k] for k in labels],
         labels,
         loc="lower center",
-        ncol=min(len(labels), 7),
+        ncol=columns,
         frameon=False,
     )
-    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    fig.tight_layout(rect=(0, 0.06 * rows + 0.02, 1, 1))
     fig.savefig(path, dpi=120)
     plt.close(fig)
 

@@ -107,3 +107,21 @@ def test_multirun_sweep_of_two_tiny_jobs(tmp_path):
     assert len(summaries) == 2
     assert {json.loads(p.read_text())["seed"] for p in summaries} == {0, 1}
     assert all("sparse/multiroom_n2" in str(p) for p in summaries)
+
+
+def test_transfer_budgets_and_ppo_overrides(make_cfg):
+    from infodist.curriculum import transfer_config
+
+    cfg = make_cfg(
+        "env=multiroom_key",
+        "+curriculum.transfer_budgets.multiroom_key=4096",
+        "+curriculum.transfer_ppo.normalize_advantage=true",
+        "init_from=null",
+    )
+    transfer = transfer_config(cfg, "/some/checkpoint.pt")
+    assert transfer.total_frames == 4096
+    assert transfer.normalize_advantage and not cfg.normalize_advantage
+    assert transfer.method.name == "sparse" and transfer.init_from == "/some/checkpoint.pt"
+    assert transfer.eval.at_start
+    other = transfer_config(make_cfg("env=multiroom_ball", "curriculum.transfer_frames=999"), None)
+    assert other.total_frames == 999 and not other.normalize_advantage
