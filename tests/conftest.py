@@ -8,6 +8,8 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
+from tensordict import TensorDict
 
 from infodist.config import compose
 
@@ -49,4 +51,20 @@ def run_module(module: str, *args: str, cwd: Path | None = None, timeout: float 
         capture_output=True,
         text=True,
         timeout=timeout,
+    )
+
+
+def ppo_minibatch(n: int = 32, seed: int = 0) -> TensorDict:
+    """A PPO minibatch of random 7x7 observations with GAE outputs, as losses consume it."""
+    g = torch.Generator().manual_seed(seed)
+    return TensorDict(
+        {
+            "observation": torch.randint(0, 11, (n, 7, 7, 3), generator=g, dtype=torch.uint8),
+            "action": torch.randint(0, 7, (n,), generator=g),
+            "action_log_prob": torch.full((n,), -1.9),
+            "advantage": torch.randn(n, 1, generator=g),
+            "value_target": torch.randn(n, 1, generator=g),
+            "state_value": torch.randn(n, 1, generator=g),
+        },
+        [n],
     )

@@ -3,28 +3,13 @@
 from __future__ import annotations
 
 import torch
-from tensordict import TensorDict
 
 from infodist.checkpoint import load_checkpoint
 from infodist.models import FEATURES_KEY, make_actor_critic
 from infodist.ppo import PPOConfig
 from infodist.trainer import Trainer
 from losses.infer import infer_penalty, make_infer_loss
-
-
-def ppo_batch(n: int = 32, seed: int = 0) -> TensorDict:
-    g = torch.Generator().manual_seed(seed)
-    return TensorDict(
-        {
-            "observation": torch.randint(0, 11, (n, 7, 7, 3), generator=g, dtype=torch.uint8),
-            "action": torch.randint(0, 7, (n,), generator=g),
-            "action_log_prob": torch.full((n,), -1.9),
-            "advantage": torch.randn(n, 1, generator=g),
-            "value_target": torch.randn(n, 1, generator=g),
-            "state_value": torch.randn(n, 1, generator=g),
-        },
-        [n],
-    )
+from tests.conftest import ppo_minibatch as ppo_batch
 
 
 def test_penalty_is_zero_at_initialisation_when_beta_is_one():

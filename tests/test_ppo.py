@@ -8,21 +8,11 @@ from torchrl.objectives import ClipPPOLoss
 
 from infodist.models import make_actor_critic
 from infodist.ppo import PPOConfig, loss_total, make_ppo_loss
+from tests.conftest import ppo_minibatch
 
 
-def minibatch(n: int = 64) -> TensorDict:
-    g = torch.Generator().manual_seed(0)
-    return TensorDict(
-        {
-            "observation": torch.randint(0, 11, (n, 7, 7, 3), dtype=torch.uint8, generator=g),
-            "action": torch.randint(0, 7, (n,), generator=g),
-            "action_log_prob": torch.full((n,), -1.9),
-            "advantage": torch.randn(n, 1, generator=g),
-            "value_target": torch.randn(n, 1, generator=g),
-            "state_value": torch.randn(n, 1, generator=g),
-        },
-        [n],
-    )
+def minibatch() -> TensorDict:
+    return ppo_minibatch(64)
 
 
 def test_shared_encoder_loss_matches_two_pass_loss():
