@@ -11,11 +11,10 @@ import hashlib
 import json
 from pathlib import Path
 
-import torch
 from filelock import FileLock
 from omegaconf import DictConfig, OmegaConf
 
-from infodist.checkpoint import rng_state, set_rng_state
+from infodist.checkpoint import preserved_rng
 from infodist.trainer import SUMMARY_NAME, Trainer, comparable_config
 
 CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
@@ -50,13 +49,9 @@ def cached_stage(cfg: DictConfig, kind: str) -> Path:
     with FileLock(str(run_dir / ".lock")):
         if not (run_dir / SUMMARY_NAME).exists():
             stage_cfg = OmegaConf.merge(cfg, {"run_dir": str(run_dir), "progress": False})
-            state, threads = rng_state(), torch.get_num_threads()
-            try:
+            with preserved_rng():
                 extra = {"stage": STAGE_OF_KIND.get(kind, kind)}
                 Trainer(stage_cfg, summary_extra=extra).train()
-            finally:
-                set_rng_state(state)
-                torch.set_num_threads(threads)
     return run_dir
 
 

@@ -6,6 +6,8 @@ import os
 import pickle
 import random
 import zipfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -65,3 +67,15 @@ def set_rng_state(state: dict[str, Any]) -> None:
     torch.set_rng_state(state["torch"])
     np.random.set_state(state["numpy"])
     random.setstate(state["python"])
+
+
+@contextmanager
+def preserved_rng() -> Iterator[None]:
+    """Work inside leaves every global RNG (and torch's thread count) as it found them, so
+    a run is the same whether a cached artefact (teacher, expert states) existed or not."""
+    state, threads = rng_state(), torch.get_num_threads()
+    try:
+        yield
+    finally:
+        set_rng_state(state)
+        torch.set_num_threads(threads)

@@ -80,3 +80,30 @@ def test_visit_counter_cell_is_seeded():
     a.reset(seed=11)
     b.reset(seed=11)
     assert a.cell == b.cell
+
+
+def test_analysis_hooks_only_observe(make_cfg, tmp_path):
+    """Feature rank (with its expert trained on first use) and visitation change no number
+    of the training run itself."""
+    import csv
+
+    from infodist.trainer import Trainer
+
+    def metrics(run_dir, *overrides):
+        Trainer(make_cfg("total_frames=512", *overrides, run_dir=run_dir)).train()
+        with open(run_dir / "metrics.csv", newline="") as handle:
+            return [
+                {k: v for k, v in row.items() if not k.startswith(("time/", "analysis/"))}
+                for row in csv.DictReader(handle)
+            ]
+
+    plain = metrics(tmp_path / "plain")
+    observed = metrics(
+        tmp_path / "observed",
+        "analysis.visitation=true",
+        "analysis.feature_rank_every=128",
+        "analysis.expert_frames=256",
+        "analysis.feature_rank_states=64",
+        f"cache_dir={tmp_path / 'cache'}",
+    )
+    assert observed == plain

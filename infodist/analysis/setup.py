@@ -34,13 +34,15 @@ def analysis_hooks(cfg: DictConfig) -> list[TrainingHook]:
     if cfg.analysis.feature_rank_every:
         from infodist.analysis.expert_states import cached_expert_states
         from infodist.cache import cached_stage
+        from infodist.checkpoint import preserved_rng
 
-        expert_dir = cached_stage(expert_config(cfg), "teachers")
-        states = cached_expert_states(
-            expert_dir / "checkpoint.pt",
-            cfg.analysis.expert_env,
-            cfg.analysis.feature_rank_states,
-            full_obs=cfg.env.full_obs,
-        )
+        with preserved_rng():  # loading the expert builds (and seeds) a network
+            expert_dir = cached_stage(expert_config(cfg), "teachers")
+            states = cached_expert_states(
+                expert_dir / "checkpoint.pt",
+                cfg.analysis.expert_env,
+                cfg.analysis.feature_rank_states,
+                full_obs=cfg.env.full_obs,
+            )
         hooks.append(FeatureRankHook(states, cfg.analysis.feature_rank_every))
     return hooks
