@@ -11,7 +11,7 @@ hydra:
     subdir: ${method.name}/${env.name}/seed${seed}
   sweeper:
     params:
-      method: infodist,explore,distill,sparse,capacity,random
+      method: infodist,sparse,random,explore,distill,capacity
       env: multiroom_n3,multiroom_ball,multiroom_lava,multiroom_key,multiroom_box,multiroom_n3_lava
       seed: 0,1
 
