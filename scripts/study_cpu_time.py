@@ -1,0 +1,51 @@
+"""CPU time of a study: the wall time of every training stage it used, one core each.
+
+    python scripts/study_cpu_time.py runs/paper-small
+
+Counts each source run (found through the jobs' ``sources.json``) once, the teachers and
+experts trained while the study ran (by file time: a shared cache may hold older ones), and
+every transfer job; ``wall_time_s + setup_time_s`` per stage (evaluations included).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+#: A teacher finishes at most this long before the first source stage that needs it.
+TEACHER_WINDOW_S = 900
+
+
+def stage_seconds(summary_path: Path) -> float:
+    summary = json.loads(summary_path.read_text())
+    return float(summary.get("wall_time_s", 0.0)) + float(summary.get("setup_time_s") or 0.0)
+
+
+def main(study: Path) -> None:
+    sources: set[Path] = set()
+    for listing in study.glob("**/sources.json"):
+        for run in json.loads(listing.read_text())["all"]:
+            sources.add(Path(run["run_dir"]))
+    jobs = [p for p in study.glob("**/summary.json") if "sources" not in p.parts]
+    # Teachers/experts live beside the sources; count those trained while the study ran.
+    caches = {p.parent.parent for p in sources}
+    first = min((p / "summary.json").stat().st_mtime for p in sources) - TEACHER_WINDOW_S
+    teachers = {
+        p.parent
+        for c in caches
+        for p in (c / "teachers").glob("*/summary.json")
+        if p.stat().st_mtime >= first
+    }
+    source_s = sum(stage_seconds(p / "summary.json") for p in sources)
+    teacher_s = sum(stage_seconds(p / "summary.json") for p in teachers)
+    transfer_s = sum(stage_seconds(p) for p in jobs)
+    total = source_s + teacher_s + transfer_s
+    print(f"source stages: {len(sources)} runs, {source_s / 3600:.2f} CPU-hours")
+    print(f"teachers/experts in the cache: {len(teachers)} runs, {teacher_s / 3600:.2f} CPU-hours")
+    print(f"transfer jobs: {len(jobs)} runs, {transfer_s / 3600:.2f} CPU-hours")
+    print(f"total: {total / 3600:.2f} CPU-hours")
+
+
+if __name__ == "__main__":
+    main(Path(sys.argv[1]))
