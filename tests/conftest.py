@@ -68,3 +68,25 @@ def ppo_minibatch(n: int = 32, seed: int = 0) -> TensorDict:
         },
         [n],
     )
+
+
+@pytest.fixture(scope="module")
+def one_torch_thread():
+    """Small convs on a shared 2-core machine: a second thread only adds contention."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def train_then_resume(make_cfg, run_dir: Path, *overrides: str, frames: int = 384) -> dict:
+    """Train a tiny run, then extend it to ``frames`` from its checkpoint; returns the
+    resumed run's summary after checking it really resumed."""
+    from infodist.trainer import Trainer
+
+    Trainer(make_cfg(*overrides, run_dir=run_dir)).train()
+    resumed = Trainer(make_cfg(*overrides, f"total_frames={frames}", run_dir=run_dir))
+    assert resumed.resumed
+    summary = resumed.train()
+    assert summary["resumed"] and summary["frames"] == frames
+    return summary

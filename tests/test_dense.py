@@ -7,6 +7,7 @@ from tensordict import TensorDict
 
 from infodist.hooks import TrainingHook
 from infodist.trainer import Trainer
+from tests.conftest import train_then_resume
 from transforms.dense_noise import REWARD_KEY, GaussianRewardNoise
 
 
@@ -75,8 +76,4 @@ def test_trains_on_the_noisy_reward(make_cfg):
 
 def test_runs_end_to_end_and_resumes(make_cfg, tmp_path):
     run_dir = tmp_path / "run"
-    Trainer(make_cfg("method=dense", run_dir=run_dir)).train()
-    resumed = Trainer(make_cfg("method=dense", "total_frames=384", run_dir=run_dir))
-    assert resumed.resumed
-    summary = resumed.train()
-    assert summary["resumed"] and summary["frames"] == 384
+    train_then_resume(make_cfg, run_dir, "method=dense")

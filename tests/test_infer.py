@@ -10,6 +10,7 @@ from infodist.ppo import PPOConfig
 from infodist.trainer import Trainer
 from losses.infer import infer_penalty, make_infer_loss
 from tests.conftest import ppo_minibatch as ppo_batch
+from tests.conftest import train_then_resume
 
 
 def test_penalty_is_zero_at_initialisation_when_beta_is_one():
@@ -72,11 +73,7 @@ def test_coefficients_are_overridable(make_cfg):
 
 def test_runs_resumes_and_transfers_without_the_heads(make_cfg, tmp_path):
     run_dir = tmp_path / "run"
-    Trainer(make_cfg("method=capacity", run_dir=run_dir)).train()
-    resumed = Trainer(make_cfg("method=capacity", "total_frames=384", run_dir=run_dir))
-    assert resumed.resumed
-    summary = resumed.train()
-    assert summary["resumed"] and summary["frames"] == 384
+    train_then_resume(make_cfg, run_dir, "method=capacity")
     state = load_checkpoint(run_dir / "checkpoint.pt")
     assert set(state["model"]) == set(make_actor_critic((7, 7, 3), 7).state_dict())
     assert any(k.startswith("heads.") for k in state["loss"])

@@ -27,13 +27,7 @@ from transforms.return_normalization import ReturnNormalization
 OBS = (7, 7, 3)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_torch_thread():
-    """Small convs on a shared 2-core machine: a second thread only adds contention."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def random_obs(*shape: int, seed: int = 0) -> torch.Tensor:
