@@ -7,6 +7,7 @@ is written to ``critic_features`` because the feature-rank analysis and InFeR re
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.modules import ActorValueOperator, ProbabilisticActor
@@ -19,8 +20,28 @@ VALUE_KEY = "state_value"
 HIDDEN = 64
 
 
+def patches_2x2(x: torch.Tensor) -> torch.Tensor:
+    """im2col of a 2x2, stride-1 convolution on channels-last maps: [N, H, W, C] ->
+    [N, H-1, W-1, 4C], ordered (row offset, column offset, channel) like ``conv2x2_weight``."""
+    return torch.cat([x[:, :-1, :-1], x[:, :-1, 1:], x[:, 1:, :-1], x[:, 1:, 1:]], dim=-1)
+
+
+def conv2x2_weight(conv: nn.Conv2d) -> torch.Tensor:
+    """A 2x2 ``Conv2d`` weight [O, C, 2, 2] as the [O, 4C] matrix for ``patches_2x2``."""
+    return conv.weight.permute(0, 2, 3, 1).reshape(conv.out_channels, -1)
+
+
 class ConvEncoder(nn.Module):
-    """Conv(3,16,2)-ReLU-MaxPool2-Conv(16,32,2)-ReLU-Conv(32,64,2)-ReLU on raw cell values."""
+    """Conv(3,16,2)-ReLU-MaxPool2-Conv(16,32,2)-ReLU-Conv(32,64,2)-ReLU on raw cell values.
+
+    The parameters are torch-ac's ``nn.Conv2d`` layers (``net``; same init and state-dict
+    keys), but ``forward`` computes each 2x2 convolution as im2col + one matrix product on
+    channels-last maps, and applies the first ReLU after the pooling (max and ReLU commute).
+    On 7x7 inputs that is the same function, 1.5x (minibatch of 256) to 2x (one step of
+    16 envs) faster than the oneDNN convolutions with their backward, which dominate
+    PPO's update time here (docs/benchmarks.md); the outputs are equal to
+    ``net(x)`` and the gradients equal up to float summation order (``tests/test_models.py``).
+    """
 
     def __init__(self, obs_shape: tuple[int, int, int]) -> None:
         super().__init__()
@@ -38,7 +59,19 @@ class ConvEncoder(nn.Module):
             self.out_dim = self.net(torch.zeros(1, 3, obs_shape[0], obs_shape[1])).shape[-1]
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        # [..., H, W, C] uint8 -> [N, C, H, W] float; cell values stay unnormalised (torch-ac).
+        # [..., H, W, C] uint8; cell values stay unnormalised (torch-ac).
+        batch = obs.shape[:-3]
+        x = obs.reshape(-1, *obs.shape[-3:])
+        conv1, conv2, conv3 = self.net[0], self.net[3], self.net[5]
+        h = F.linear(patches_2x2(x).float(), conv2x2_weight(conv1), conv1.bias)
+        h = F.relu(F.max_pool2d(h.permute(0, 3, 1, 2), 2)).permute(0, 2, 3, 1)
+        h = F.relu(F.linear(patches_2x2(h), conv2x2_weight(conv2), conv2.bias))
+        h = F.relu(F.linear(patches_2x2(h), conv2x2_weight(conv3), conv3.bias))
+        # Flatten in torch-ac's (channel, row, column) order.
+        return h.permute(0, 3, 1, 2).reshape(*batch, self.out_dim)
+
+    def reference_forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """The same function through ``nn.Conv2d`` (torch-ac's code path), for tests."""
         batch = obs.shape[:-3]
         x = obs.reshape(-1, *obs.shape[-3:]).permute(0, 3, 1, 2).float()
         return self.net(x).reshape(*batch, self.out_dim)

@@ -22,6 +22,20 @@ from infodist.vector_env import MiniGridVecEnv
 FLAG_KEYS = ("done", "terminated", "truncated")
 
 
+def sample_categorical(logits: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``Categorical(logits=logits)``'s ``sample()`` and ``log_prob`` of it, without the
+    distribution object (a third of the per-step policy time at 16 envs).
+
+    torch draws a one-sample ``multinomial`` as ``argmax(p / q)`` with ``q ~ Exp(1)`` of
+    ``p``'s shape (the exponential race, an exact sampler); doing the same here consumes
+    torch's RNG identically, so the batch equals the Collector's (``tests/test_rollout.py``).
+    """
+    log_p = logits - logits.logsumexp(-1, keepdim=True)
+    race = torch.empty_like(log_p).exponential_()
+    action = (log_p.softmax(-1) / race).argmax(-1)
+    return action, log_p.gather(-1, action.unsqueeze(-1)).squeeze(-1)
+
+
 class FastRollout:
     """Iterate over ``[num_envs, steps]`` batches until ``total_frames`` are collected."""
 
@@ -58,10 +72,9 @@ class FastRollout:
             for key, value in self._current.items():
                 root[key][:, t] = value
             logits = self.actor_head(self.encoder(torch.from_numpy(self._current["observation"])))
-            dist = torch.distributions.Categorical(logits=logits)
-            action = dist.sample()
+            action, log_prob = sample_categorical(logits)
             actions[:, t] = action
-            log_probs[:, t] = dist.log_prob(action)
+            log_probs[:, t] = log_prob
             out = self.env.step_arrays(action.numpy())
             if not nxt:
                 nxt = {k: np.empty((n, steps, *v.shape[1:]), v.dtype) for k, v in out.items()}

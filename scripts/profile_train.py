@@ -3,7 +3,8 @@
     python scripts/profile_train.py [overrides ...]      (e.g. fast_rollout=false)
 
 Prints the mean per-iteration collection and update seconds from metrics.csv and the
-functions with the most cumulative time, for docs/benchmarks.md.
+functions with the most cumulative time (``PROFILE_ROWS`` of them, default 30), for
+docs/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import cProfile
 import csv
 import io
+import os
 import pstats
 import sys
 import tempfile
@@ -46,7 +48,8 @@ def main(overrides: list[str]) -> None:
     print(f"fps under the profiler: {summary['fps']:.0f}")
     print(f"per iteration: collect {collect:.3f} s, update {update:.3f} s (profiled)")
     out = io.StringIO()
-    pstats.Stats(profiler, stream=out).sort_stats("cumulative").print_stats(30)
+    rows = int(os.environ.get("PROFILE_ROWS", "30"))
+    pstats.Stats(profiler, stream=out).sort_stats("cumulative").print_stats(rows)
     print(out.getvalue())
 
 

@@ -21,7 +21,12 @@ from infodist.proximity import (
 )
 from infodist.state_buffer import StateBuffer
 from infodist.vector_env import MiniGridVecEnv
-from transforms.proximity import ProximityReward, UncertaintyPenalty
+from transforms.proximity import (
+    MEMBERS_KEY,
+    ProximityReward,
+    UncertaintyPenalty,
+    batch_predictions,
+)
 from transforms.return_normalization import ReturnNormalization
 
 OBS = (7, 7, 3)
@@ -156,6 +161,64 @@ def test_transforms_on_a_stored_batch():
     assert torch.equal(nxt.get("done"), done)  # termination kept
     assert torch.allclose(nxt.get("proximity").squeeze(-1), model.proximity(next_obs))
     assert torch.allclose(nxt.get("proximity_uncertainty").squeeze(-1), model.uncertainty(next_obs))
+
+
+def trajectory_batch(num_envs: int = 3, steps: int = 6) -> TensorDict:
+    """``stored_batch`` with a collector's structure: ``s'_t = s_{t+1}`` unless done at t."""
+    batch = stored_batch(num_envs, steps)
+    obs, nxt = batch.get("observation"), batch.get("next")
+    next_obs = nxt.get("observation")
+    carried = ~nxt.get("done").squeeze(-1)[:, :-1]
+    next_obs[:, :-1][carried] = obs[:, 1:][carried]
+    return batch
+
+
+class CountingEnsemble(ProximityEnsemble):
+    """Counts the states that go through the networks."""
+
+    evaluated = 0
+
+    def forward(self, obs):
+        self.evaluated += obs[..., 0, 0, 0].numel()
+        return super().forward(obs)
+
+
+def test_trajectory_batches_evaluate_each_state_once():
+    torch.manual_seed(0)
+    model = CountingEnsemble(OBS, 3)
+    batch = trajectory_batch()
+    obs, next_obs = batch.get("observation"), batch.get(("next", "observation"))
+    pred_s, pred_next = batch_predictions(model, obs, next_obs, batch.get(("next", "done")))
+    # 18 root states + the 3 last s' + the one terminal s' (env 0, step 2).
+    assert model.evaluated == 18 + 3 + 1
+    with torch.no_grad():
+        assert torch.allclose(pred_s, model(obs), atol=1e-6)
+        assert torch.allclose(pred_next, model(next_obs), atol=1e-6)
+
+
+def test_unstructured_batches_evaluate_everything():
+    torch.manual_seed(0)
+    model = CountingEnsemble(OBS, 3)
+    batch = stored_batch()  # s' is not s shifted: the check must notice
+    obs, next_obs = batch.get("observation"), batch.get(("next", "observation"))
+    _, pred_next = batch_predictions(model, obs, next_obs, batch.get(("next", "done")))
+    assert model.evaluated == 2 * 15
+    with torch.no_grad():
+        assert torch.allclose(pred_next, model(next_obs), atol=1e-6)
+
+
+def test_penalty_reuses_the_members_predictions_of_the_reward():
+    torch.manual_seed(0)
+    model = CountingEnsemble(OBS, 3)
+    batch = ProximityReward(model)(trajectory_batch())
+    members = batch.get(("next", MEMBERS_KEY))
+    assert members.shape == (3, 6, 3)
+    before = model.evaluated
+    out = UncertaintyPenalty(model, lam=0.3)(batch.clone())
+    assert model.evaluated == before
+    recomputed = UncertaintyPenalty(model, lam=0.3)(batch.exclude(("next", MEMBERS_KEY)))
+    for key in ("reward", "proximity_uncertainty"):
+        torch.testing.assert_close(out.get(("next", key)), recomputed.get(("next", key)))
 
 
 def test_uncertainty_penalty_with_zero_lambda_is_the_plain_difference():

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
+from infodist.rollout import sample_categorical
 from infodist.trainer import Trainer
 
 
@@ -21,6 +22,21 @@ def collect(make_cfg, fast: bool, batches: int = 3):
             break
     collector.shutdown()
     return out, type(collector).__name__
+
+
+@pytest.mark.parametrize("shape", [(16, 7), (3, 5, 7), (1, 2)])
+def test_sample_categorical_draws_what_categorical_draws(shape):
+    """Same RNG stream, same actions and log-probs as ``Categorical.sample``/``log_prob``."""
+    logits = torch.randn(*shape) * 3
+    for seed in range(20):
+        torch.manual_seed(seed)
+        dist = torch.distributions.Categorical(logits=logits)
+        expected = dist.sample()
+        expected_log_prob = dist.log_prob(expected)
+        torch.manual_seed(seed)
+        action, log_prob = sample_categorical(logits)
+        assert torch.equal(action, expected)
+        assert torch.equal(log_prob, expected_log_prob)
 
 
 @pytest.mark.parametrize("env", ["multiroom_n1", "multiroom_lava"])

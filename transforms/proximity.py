@@ -27,6 +27,14 @@ scores the goal state like any other (goal_prox's ``pf_reward_type='nofinal'``).
 steps (lava, truncation) always use the prediction. The env's termination flags are untouched, so
 GAE still stops at the goal and bootstraps on truncation; the env's own reward is kept under
 ``env_reward`` for logging only.
+
+Cost: the ensemble is the InfODist loop's largest extra. On a ``[num_envs, steps]`` batch
+every distinct state is evaluated once: ``s'_t`` is ``s_{t+1}`` unless the episode ended at
+``t`` (checked, not assumed), so only the root states plus the terminal and last ``s'`` go
+through the networks, and ``ProximityReward`` leaves the members' predictions of ``s'`` under
+``("next", "proximity_members")`` for ``UncertaintyPenalty`` to reuse. That is ~1/3 of the
+forward passes of evaluating ``s``, ``s'`` and ``s'`` again, with the same values up to float
+rounding.
 """
 
 from __future__ import annotations
@@ -45,6 +53,37 @@ SUCCESS_KEY = "success"
 ENV_REWARD_KEY = "env_reward"
 PROXIMITY_KEY = "proximity"
 UNCERTAINTY_KEY = "proximity_uncertainty"
+MEMBERS_KEY = "proximity_members"
+DONE_KEY = "done"
+
+
+def batch_predictions(
+    ensemble: ProximityEnsemble,
+    obs: torch.Tensor,
+    next_obs: torch.Tensor,
+    done: torch.Tensor | None,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """[K, ...] member predictions of ``s`` and ``s'`` with each distinct state evaluated once.
+
+    For a ``[..., T]`` trajectory batch (``done`` given, shape ``[..., T, 1]``), ``s'_t`` equals
+    ``s_{t+1}`` wherever the episode did not end at ``t``; those predictions are copied, the rest
+    (terminal steps and the last step) evaluated. If the batch does not have that structure
+    (checked by comparing the observations), everything is evaluated.
+    """
+    if done is None or obs.ndim < 5 or obs.shape[-4] < 2:
+        both = ensemble(torch.cat([obs, next_obs]))
+        return both[:, : len(obs)], both[:, len(obs) :]
+    carried = ~done.reshape(done.shape[: obs.ndim - 3])[..., :-1]
+    if not torch.equal(next_obs[..., :-1, :, :, :][carried], obs[..., 1:, :, :, :][carried]):
+        both = ensemble(torch.cat([obs, next_obs]))
+        return both[:, : len(obs)], both[:, len(obs) :]
+    pred_s = ensemble(obs)
+    evaluate = torch.ones(obs.shape[:-3], dtype=torch.bool)
+    evaluate[..., :-1] = ~carried
+    pred_next = torch.empty_like(pred_s)
+    pred_next[..., :-1] = pred_s[..., 1:]
+    pred_next[:, evaluate] = ensemble(next_obs[evaluate])
+    return pred_s, pred_next
 
 
 class _EnsembleReward(Transform):
@@ -143,9 +182,13 @@ class ProximityReward(_EnsembleReward):
     def _write(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> None:
         obs = tensordict.get(self.observation_key)
         next_obs = next_tensordict.get(self.observation_key)
-        # One ensemble pass over s and s' together.
-        both = ProximityEnsemble.proximity_of(self._predictions(torch.cat([obs, next_obs])))
-        f_s, f_next = both[: len(obs)], both[len(obs) :]
+        with torch.no_grad():
+            pred_s, pred_next = batch_predictions(
+                self.ensemble, obs, next_obs, next_tensordict.get(DONE_KEY, None)
+            )
+        f_s = ProximityEnsemble.proximity_of(pred_s)
+        f_next = ProximityEnsemble.proximity_of(pred_next)
+        next_tensordict.set(MEMBERS_KEY, pred_next.movedim(0, -1))
         success = next_tensordict.get(self.success_key, None)
         if self.goal_proximity is not None and success is not None:
             reached = success.reshape(f_next.shape)
@@ -154,6 +197,12 @@ class ProximityReward(_EnsembleReward):
         next_tensordict.set(self.env_reward_key, reward)
         next_tensordict.set(self.reward_key, (f_next - f_s).reshape(reward.shape).to(reward.dtype))
         next_tensordict.set(self.proximity_key, f_next.unsqueeze(-1))
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase):
+        # Inside an env the members' predictions are not a spec'd observation: batch path only.
+        next_tensordict = super()._step(tensordict, next_tensordict)
+        next_tensordict.del_(MEMBERS_KEY)
+        return next_tensordict
 
     def _state_entries(self, obs: torch.Tensor) -> dict[NestedKey, torch.Tensor]:
         return {self.proximity_key: self.ensemble.proximity(obs).unsqueeze(-1)}
@@ -181,9 +230,13 @@ class UncertaintyPenalty(_EnsembleReward):
         self.uncertainty_key = uncertainty_key
 
     def _write(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> None:
-        uncertainty = ProximityEnsemble.uncertainty_of(
-            self._predictions(next_tensordict.get(self.observation_key))
-        )
+        # ProximityReward, when it ran first on this step, left the members' predictions.
+        members = next_tensordict.get(MEMBERS_KEY, None)
+        if members is not None and members.shape[-1] == len(self.ensemble.members):
+            predictions = members.movedim(-1, 0)
+        else:
+            predictions = self._predictions(next_tensordict.get(self.observation_key))
+        uncertainty = ProximityEnsemble.uncertainty_of(predictions)
         reward = next_tensordict.get(self.reward_key)
         penalty = (self.lam * uncertainty).reshape(reward.shape).to(reward.dtype)
         next_tensordict.set(self.reward_key, reward - penalty)

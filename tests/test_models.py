@@ -1,0 +1,48 @@
+"""The im2col encoder is the torch-ac conv stack: same outputs, same gradients."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from infodist.models import ConvEncoder, mlp_head
+
+
+@pytest.mark.parametrize("shape", [(7, 7, 3), (13, 13, 3), (9, 9, 3)])
+def test_encoder_matches_conv2d_stack(shape):
+    torch.manual_seed(0)
+    encoder = ConvEncoder(shape)
+    # Integer cell values like MiniGrid's (object, colour, state), ties included.
+    obs = torch.randint(0, 11, (64, *shape), dtype=torch.uint8)
+    fast = encoder(obs)
+    reference = encoder.reference_forward(obs)
+    assert fast.shape == (64, encoder.out_dim)
+    assert torch.allclose(fast, reference, atol=1e-5, rtol=1e-5)
+
+
+def test_encoder_keeps_leading_batch_dims():
+    encoder = ConvEncoder((7, 7, 3))
+    obs = torch.randint(0, 11, (4, 5, 7, 7, 3), dtype=torch.uint8)
+    assert encoder(obs).shape == (4, 5, encoder.out_dim)
+    assert torch.allclose(encoder(obs)[2, 3], encoder(obs[2, 3:4])[0], atol=1e-6)
+
+
+def test_encoder_gradients_match_conv2d_stack():
+    torch.manual_seed(1)
+    encoder = ConvEncoder((7, 7, 3))
+    head = mlp_head(encoder.out_dim, 7)
+    obs = torch.randint(0, 11, (256, 7, 7, 3), dtype=torch.uint8)
+    grads = []
+    for forward in (encoder.forward, encoder.reference_forward):
+        encoder.zero_grad()
+        head.zero_grad()
+        head(forward(obs)).logsumexp(-1).mean().backward()
+        grads.append([p.grad.clone() for p in encoder.parameters()])
+    for fast, reference in zip(*grads, strict=True):
+        assert fast.abs().sum() > 0
+        assert torch.allclose(fast, reference, atol=1e-6, rtol=1e-4)
+
+
+def test_state_dict_keys_are_the_conv_layers():
+    keys = set(ConvEncoder((7, 7, 3)).state_dict())
+    assert keys == {f"net.{i}.{p}" for i in (0, 3, 5) for p in ("weight", "bias")}
