@@ -17,7 +17,7 @@ hydra:
       override_dirname:
         # keys that do not change the result (or are already in the path) stay out of it
         exclude_keys: [method, env, seed, total_frames, logger, progress, torch_threads,
-                       num_workers, fast_rollout, raw_fps_frames, cache_dir, hydra.run.dir]
+                       num_workers, pipeline, fast_rollout, raw_fps_frames, cache_dir, hydra.run.dir]
   run:
     dir: runs/${method.name}/${env.name}/${infodist.run_name:${hydra:job.override_dirname}}/seed${seed}
   sweep:

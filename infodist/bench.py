@@ -12,6 +12,7 @@ import argparse
 import json
 import os
 import platform
+import statistics
 import subprocess
 import sys
 import threading
@@ -58,7 +59,13 @@ class PeakMemory:
 
 
 def measure_raw(
-    env: str, num_envs: int, num_workers: int, frames: int, warmup: int, fast_obs: bool = True
+    env: str,
+    num_envs: int,
+    num_workers: int,
+    frames: int,
+    warmup: int,
+    fast_obs: bool = True,
+    pipeline: bool = False,
 ) -> float:
     """Random actions through the same gymnasium vector env the trainer steps: the ceiling."""
     from functools import partial
@@ -69,11 +76,11 @@ def measure_raw(
     from infodist.vector_env import make_gym_vector_env, random_action_rate
 
     if fast_obs:
-        vec = make_gym_vector_env(env, num_envs, num_workers)
+        vec = make_gym_vector_env(env, num_envs, num_workers, pipeline=pipeline)
     else:
         fns = [partial(make_env, env, fast_obs=False)] * num_envs
         vec = SyncVectorEnv(fns, copy=False, autoreset_mode=AutoresetMode.DISABLED)
-    return random_action_rate(vec, frames, warmup)
+    return random_action_rate(vec, frames, warmup, pipelined=pipeline)
 
 
 def measure_ours(
@@ -194,6 +201,41 @@ def measure(spec: dict[str, Any], threads: int | None = None) -> dict[str, float
 METHOD_EXTRAS = {"infodist": ["method.demonstrator=oracle"]}
 
 
+def measure_all(specs: dict[str, dict[str, Any]], repeats: int) -> dict[str, dict[str, Any]]:
+    """Every spec ``repeats`` times, round-robin (so slow spells of a shared machine spread
+    over all rows); per row the median rate, its min and max, and the peak memory."""
+    runs: dict[str, list[dict[str, float]]] = {name: [] for name in specs}
+    for _ in range(repeats):
+        for name, spec in specs.items():
+            runs[name].append(measure(dict(spec)))
+    out = {}
+    for name, results in runs.items():
+        rates = sorted(r["fps"] for r in results)
+        out[name] = {
+            "fps": statistics.median(rates),
+            "min": rates[0],
+            "max": rates[-1],
+            "peak_mb": max(r["peak_mb"] for r in results),
+        }
+    return out
+
+
+def spread(row: dict[str, Any]) -> str:
+    return f"{row['min']:,.0f}-{row['max']:,.0f}"
+
+
+#: Scaling rows: (envs, worker processes, pipelined collection).
+SCALING = (
+    (8, 1, False),
+    (16, 1, False),
+    (32, 1, False),
+    (16, 2, False),
+    (16, 1, True),
+    (32, 1, True),
+    (32, 2, True),
+)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="multiroom_n2")
@@ -201,6 +243,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--num-steps", type=int, default=128)
     parser.add_argument("--frames", type=int, default=61_440, help="timed frames per row")
     parser.add_argument("--warmup", type=int, default=8_192, help="untimed frames first")
+    parser.add_argument("--repeats", type=int, default=3, help="runs per row (median kept)")
     parser.add_argument("--methods", default="sparse,infodist")
     parser.add_argument("--no-peer", action="store_true", help="skip torch-ac")
     parser.add_argument("--no-scaling", action="store_true", help="skip the scaling table")
@@ -213,77 +256,89 @@ def main(argv: list[str] | None = None) -> int:
 
     base = {"env": args.env, "frames": args.frames, "warmup": args.warmup}
     n = args.num_envs
+
+    def ours(method: str, envs: int, workers: int = 1, pipeline: bool = False) -> dict[str, Any]:
+        extra = [f"num_steps={args.num_steps}", *METHOD_EXTRAS.get(method, [])]
+        if pipeline:
+            extra.append("pipeline=true")
+        return {
+            "kind": "ours",
+            "method": method,
+            "num_envs": envs,
+            "num_workers": workers,
+            "extra": extra,
+            **base,
+        }
+
+    def raw(envs: int, workers: int = 1, pipeline: bool = False) -> dict[str, Any]:
+        return {"kind": "raw", "num_envs": envs, "num_workers": workers, "pipeline": pipeline}
+
+    specs: dict[str, dict[str, Any]] = {
+        "raw: random actions, 1 process": {**raw(n), **base},
+        "raw, minigrid's own gen_obs": {**raw(n), "fast_obs": False, **base},
+    }
+    for method in args.methods.split(","):
+        specs[f"ours: `method={method}`"] = ours(method, n)
+    if not args.no_peer:
+        specs["peer: torch-ac PPOAlgo (+ its ParallelEnv)"] = {
+            "kind": "peer",
+            "num_envs": n,
+            "num_steps": args.num_steps,
+            **base,
+        }
+    if not args.no_scaling:
+        for envs, workers, pipeline in SCALING:
+            key = f"{envs}/{workers}/{pipeline}"
+            specs[f"scaling raw {key}"] = {**raw(envs, workers, pipeline), **base}
+            specs[f"scaling ours {key}"] = ours("sparse", envs, workers, pipeline)
+    results = measure_all(specs, args.repeats)
+
+    command = " ".join(argv if argv is not None else sys.argv[1:])
     lines = [
         f"Machine: {os.cpu_count()} cores ({platform.processor() or platform.machine()}), "
         f"python {platform.python_version()}; date {date.today()}; command: "
-        f"`python -m infodist.bench {' '.join(argv if argv is not None else sys.argv[1:])}`",
+        f"`python -m infodist.bench {command}`",
         "",
         f"Env `{args.env}`, {n} envs x {args.num_steps} steps per batch, 4 epochs, minibatch 256;"
-        f" {args.frames} timed frames after {args.warmup} warm-up frames.",
+        f" {args.frames} timed frames after {args.warmup} warm-up frames. Each row ran"
+        f" {args.repeats} times, interleaved with the others: median, and min-max over runs.",
         "",
-        "| row | frames/s | ours/raw | ours/peer | peak memory (RSS of the process tree, MB) |",
-        "|---|---:|---:|---:|---:|",
+        "| row | frames/s (median) | min-max | ours/raw | ours/peer | peak memory (MB, RSS) |",
+        "|---|---:|---:|---:|---:|---:|",
     ]
-    raw = measure({"kind": "raw", "num_envs": n, "num_workers": 1, **base})
-    raw_minigrid = measure(
-        {"kind": "raw", "num_envs": n, "num_workers": 1, "fast_obs": False, **base}
-    )
-    peer = (
-        None
-        if args.no_peer
-        else measure({"kind": "peer", "num_envs": n, "num_steps": args.num_steps, **base})
-    )
-    rows = [("raw: random actions, 1 process", raw), ("raw, minigrid's own gen_obs", raw_minigrid)]
-    for method in args.methods.split(","):
-        extra = [f"num_steps={args.num_steps}", *METHOD_EXTRAS.get(method, [])]
-        rows.append(
-            (
-                f"ours: `method={method}`",
-                measure(
-                    {
-                        "kind": "ours",
-                        "method": method,
-                        "num_envs": n,
-                        "num_workers": 1,
-                        "extra": extra,
-                        **base,
-                    }
-                ),
-            )
-        )
-    if peer is not None:
-        rows.append(("peer: torch-ac PPOAlgo (+ its ParallelEnv)", peer))
-    for name, row in rows:
-        ours = name.startswith("ours")
-        ratio_raw = f"{row['fps'] / raw['fps']:.2f}" if ours else ""
-        ratio_peer = f"{row['fps'] / peer['fps']:.2f}" if ours and peer else ""
+    raw_row = results["raw: random actions, 1 process"]
+    peer_row = results.get("peer: torch-ac PPOAlgo (+ its ParallelEnv)")
+    for name, row in results.items():
+        if name.startswith("scaling"):
+            continue
+        is_ours = name.startswith("ours")
+        ratio_raw = f"{row['fps'] / raw_row['fps']:.2f}" if is_ours else ""
+        ratio_peer = f"{row['fps'] / peer_row['fps']:.2f}" if is_ours and peer_row else ""
         lines.append(
-            f"| {name} | {row['fps']:,.0f} | {ratio_raw} | {ratio_peer} | {row['peak_mb']:,.0f} |"
+            f"| {name} | {row['fps']:,.0f} | {spread(row)} | {ratio_raw} | {ratio_peer} "
+            f"| {row['peak_mb']:,.0f} |"
         )
+    methods = args.methods.split(",")
+    if "sparse" in methods and "infodist" in methods:
+        share = results["ours: `method=infodist`"]["fps"] / results["ours: `method=sparse`"]["fps"]
+        lines += ["", f"`method=infodist` runs at {share:.2f} of `method=sparse`."]
 
     if not args.no_scaling:
         lines += [
             "",
-            "Scaling (`method=sparse`, 128 steps per env per batch):",
+            f"Scaling (`method=sparse`, {args.num_steps} steps per env per batch; raw is the same"
+            " vector env with random actions, stepped shard by shard when pipelined):",
             "",
-            "| envs | workers | raw frames/s | ours frames/s | ours/raw |",
-            "|---:|---:|---:|---:|---:|",
+            "| envs | workers | pipeline | raw frames/s | ours frames/s | ours min-max "
+            "| ours/raw |",
+            "|---:|---:|---|---:|---:|---:|---:|",
         ]
-        for envs, workers in ((8, 1), (16, 1), (32, 1), (16, 2), (32, 2)):
-            r = measure({"kind": "raw", "num_envs": envs, "num_workers": workers, **base})
-            o = measure(
-                {
-                    "kind": "ours",
-                    "method": "sparse",
-                    "num_envs": envs,
-                    "num_workers": workers,
-                    "extra": ["num_steps=128"],
-                    **base,
-                }
-            )
+        for envs, workers, pipeline in SCALING:
+            key = f"{envs}/{workers}/{pipeline}"
+            r, o = results[f"scaling raw {key}"], results[f"scaling ours {key}"]
             lines.append(
-                f"| {envs} | {workers} | {r['fps']:,.0f} | {o['fps']:,.0f} | "
-                f"{o['fps'] / r['fps']:.2f} |"
+                f"| {envs} | {workers} | {'yes' if pipeline else 'no'} | {r['fps']:,.0f} | "
+                f"{o['fps']:,.0f} | {spread(o)} | {o['fps'] / r['fps']:.2f} |"
             )
     table = "\n".join(lines)
     print(table)

@@ -73,6 +73,10 @@ class TrainConfig(PPOConfig):
     num_envs: int = 16  # envs stepped in lockstep per collection step
     num_steps: int = 128  # rollout length per env per PPO iteration
     num_workers: int = 1  # env worker processes (1 = step envs in the training process)
+    # Pipelined collection: the envs step in num_workers processes, 2 shards each, and the
+    # training process computes one shard's actions while another steps. Same batches;
+    # faster from 32 envs on 2 cores, slower at 16 (docs/benchmarks.md).
+    pipeline: bool = False
     torch_threads: int = 1  # intra-op threads; 0 = one per core (2 threads gain ~7% on an idle
     # 2-core machine but slow down 10x when another job shares the cores, as in sweeps)
     device: str = "cpu"
@@ -124,11 +128,12 @@ def validate(cfg: DictConfig) -> None:
     for key in ("entropy_coef", "value_coef"):
         _require(cfg[key] >= 0, key, cfg[key], ">= 0")
     _require(cfg.max_grad_norm > 0, "max_grad_norm", cfg.max_grad_norm, "a positive float")
+    shards = cfg.num_workers * (2 if cfg.pipeline else 1)
     _require(
-        cfg.num_workers <= cfg.num_envs,
+        shards <= cfg.num_envs,
         "num_workers",
         cfg.num_workers,
-        f"at most num_envs={cfg.num_envs}",
+        f"at most num_envs={cfg.num_envs}" + (" / 2 with pipeline=true" if cfg.pipeline else ""),
     )
     _require(cfg.eval.episodes > 0, "eval.episodes", cfg.eval.episodes, "a positive integer")
     _require(cfg.eval.every_frames >= 0, "eval.every_frames", cfg.eval.every_frames, ">= 0")

@@ -22,16 +22,20 @@ from infodist.vector_env import MiniGridVecEnv
 FLAG_KEYS = ("done", "terminated", "truncated")
 
 
-def sample_categorical(logits: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def sample_categorical(
+    logits: torch.Tensor, race: torch.Tensor | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
     """``Categorical(logits=logits)``'s ``sample()`` and ``log_prob`` of it, without the
     distribution object (a third of the per-step policy time at 16 envs).
 
     torch draws a one-sample ``multinomial`` as ``argmax(p / q)`` with ``q ~ Exp(1)`` of
     ``p``'s shape (the exponential race, an exact sampler); doing the same here consumes
     torch's RNG identically, so the batch equals the Collector's (``tests/test_rollout.py``).
+    ``race`` passes that noise in, so rows can be sampled in groups from one draw.
     """
     log_p = logits - logits.logsumexp(-1, keepdim=True)
-    race = torch.empty_like(log_p).exponential_()
+    if race is None:
+        race = torch.empty_like(log_p).exponential_()
     action = (log_p.softmax(-1) / race).argmax(-1)
     return action, log_p.gather(-1, action.unsqueeze(-1)).squeeze(-1)
 
@@ -48,6 +52,7 @@ class FastRollout:
     ) -> None:
         self.env = env
         self.encoder, self.actor_head = policy_networks(model)
+        self.num_actions = self.actor_head[-1].out_features
         self.steps = frames_per_batch // env.num_envs
         self.total_frames = total_frames
         self._current = env.reset_arrays()
@@ -61,23 +66,41 @@ class FastRollout:
             collected += batch.numel()
             yield batch
 
+    def _buffers(self) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """Empty ``[num_envs, steps]`` arrays for the root and the ``next`` entries."""
+        n, steps = self.env.num_envs, self.steps
+        root = {k: np.empty((n, steps, *v.shape[1:]), v.dtype) for k, v in self._current.items()}
+        return root, {}
+
+    def _batch(self, root, nxt, actions, log_probs) -> TensorDict:
+        n, steps = self.env.num_envs, self.steps
+        batch = {key: torch.from_numpy(value) for key, value in root.items()}
+        for key in FLAG_KEYS:
+            batch[key] = torch.zeros(n, steps, 1, dtype=torch.bool)
+        batch["action"] = actions
+        batch["action_log_prob"] = log_probs
+        batch["next"] = {key: torch.from_numpy(value) for key, value in nxt.items()}
+        # The Collector marks the time dim; GAE and other value estimators look for it.
+        return TensorDict(batch, batch_size=[n, steps], names=[None, "time"])
+
+    def _policy(self, obs: np.ndarray, race: torch.Tensor | None = None):
+        return sample_categorical(self.actor_head(self.encoder(torch.from_numpy(obs))), race)
+
     @torch.no_grad()
     def rollout(self) -> TensorDict:
         n, steps = self.env.num_envs, self.steps
-        root = {k: np.empty((n, steps, *v.shape[1:]), v.dtype) for k, v in self._current.items()}
-        nxt: dict[str, np.ndarray] = {}
+        root, nxt = self._buffers()
         actions = torch.empty(n, steps, dtype=torch.int64)
         log_probs = torch.empty(n, steps)
         for t in range(steps):
             for key, value in self._current.items():
                 root[key][:, t] = value
-            logits = self.actor_head(self.encoder(torch.from_numpy(self._current["observation"])))
-            action, log_prob = sample_categorical(logits)
+            action, log_prob = self._policy(self._current["observation"])
             actions[:, t] = action
             log_probs[:, t] = log_prob
             out = self.env.step_arrays(action.numpy())
             if not nxt:
-                nxt = {k: np.empty((n, steps, *v.shape[1:]), v.dtype) for k, v in out.items()}
+                nxt.update({k: np.empty((n, steps, *v.shape[1:]), v.dtype) for k, v in out.items()})
             for key, value in out.items():
                 nxt[key][:, t] = value
             done = out["done"][:, 0]
@@ -88,14 +111,58 @@ class FastRollout:
                     self._current[key] = np.where(
                         done.reshape(-1, *[1] * (fresh[key].ndim - 1)), fresh[key], out[key]
                     )
-        batch = {key: torch.from_numpy(value) for key, value in root.items()}
-        for key in FLAG_KEYS:
-            batch[key] = torch.zeros(n, steps, 1, dtype=torch.bool)
-        batch["action"] = actions
-        batch["action_log_prob"] = log_probs
-        batch["next"] = {key: torch.from_numpy(value) for key, value in nxt.items()}
-        # The Collector marks the time dim; GAE and other value estimators look for it.
-        return TensorDict(batch, batch_size=[n, steps], names=[None, "time"])
+        return self._batch(root, nxt, actions, log_probs)
 
     def shutdown(self) -> None:
         self.env.close()
+
+
+class PipelinedRollout(FastRollout):
+    """``FastRollout`` over env worker processes, computing one shard's actions while the
+    other shards step: on 2 cores the env and the policy run side by side.
+
+    Per step it draws the Exp(1) race noise for all envs at once, as the batched policy
+    does, and each shard's rows of the networks do not depend on the other rows, so the
+    batch is the same as ``FastRollout``'s (``tests/test_rollout.py``). Every shard's step
+    is waited for before the batch is returned, so PPO updates with idle workers.
+    """
+
+    def __init__(self, env: MiniGridVecEnv, model, frames_per_batch: int, total_frames: int):
+        if len(env.shards) < 2:
+            raise ValueError("PipelinedRollout needs a sharded env (pipeline=true)")
+        super().__init__(env, model, frames_per_batch, total_frames)
+
+    @torch.no_grad()
+    def rollout(self) -> TensorDict:
+        n, steps = self.env.num_envs, self.steps
+        shards = self.env.shards
+        root, nxt = self._buffers()
+        actions = torch.empty(n, steps, dtype=torch.int64)
+        log_probs = torch.empty(n, steps)
+        current = {key: value.copy() for key, value in self._current.items()}
+
+        def receive(shard: int, t: int) -> None:
+            lo, hi = shards[shard]
+            out, fresh = self.env.step_shard_wait(shard)
+            if not nxt:
+                nxt.update({k: np.empty((n, steps, *v.shape[1:]), v.dtype) for k, v in out.items()})
+            for key, value in out.items():
+                nxt[key][lo:hi, t] = value
+            for key, value in fresh.items():
+                current[key][lo:hi] = value
+
+        for t in range(steps):
+            race = torch.empty(n, self.num_actions).exponential_()
+            for shard, (lo, hi) in enumerate(shards):
+                if t > 0:
+                    receive(shard, t - 1)
+                for key, value in current.items():
+                    root[key][lo:hi, t] = value[lo:hi]
+                action, log_prob = self._policy(current["observation"][lo:hi], race[lo:hi])
+                actions[lo:hi, t] = action
+                log_probs[lo:hi, t] = log_prob
+                self.env.step_shard_async(shard, action.numpy())
+        for shard in range(len(shards)):
+            receive(shard, steps - 1)
+        self._current = current
+        return self._batch(root, nxt, actions, log_probs)

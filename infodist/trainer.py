@@ -37,7 +37,7 @@ from infodist.metrics import ExperimentLogger
 from infodist.models import make_actor_critic
 from infodist.policy import GreedyPolicy
 from infodist.ppo import make_gae, make_minibatch_buffer, ppo_update
-from infodist.rollout import FastRollout
+from infodist.rollout import FastRollout, PipelinedRollout
 from infodist.vector_env import (
     NUM_ACTIONS,
     MiniGridVecEnv,
@@ -47,7 +47,8 @@ from infodist.vector_env import (
 
 SUMMARY_NAME = "summary.json"
 logging.getLogger("torchrl").setLevel(logging.WARNING)
-#: Config keys that may change between a run and its resume (budgets and logging only).
+#: Config keys that may change between a run and its resume (budgets, logging, collection
+#: mechanics); the cache key (infodist.cache.stage_key) ignores them too.
 RESUMABLE_KEYS = (
     "total_frames",
     "logger",
@@ -58,6 +59,12 @@ RESUMABLE_KEYS = (
     "cache_dir",
     "curriculum",
     "stage",
+    # How frames are collected, not which: the same batches, up to float rounding in the
+    # last bit of log-probs for odd shard sizes (tests/test_rollout.py).
+    "num_workers",
+    "pipeline",
+    "fast_rollout",
+    "raw_fps_frames",
 )
 
 
@@ -252,8 +259,10 @@ class Trainer:
         if not frames:
             return None
         cfg = self.cfg
-        vec = make_gym_vector_env(cfg.env.name, cfg.num_envs, cfg.num_workers, cfg.env.full_obs)
-        return random_action_rate(vec, frames)
+        vec = make_gym_vector_env(
+            cfg.env.name, cfg.num_envs, cfg.num_workers, cfg.env.full_obs, pipeline=cfg.pipeline
+        )
+        return random_action_rate(vec, frames, pipelined=cfg.pipeline)
 
     # -- the loop ---------------------------------------------------------------------------
     def _env_seed(self) -> int:
@@ -276,6 +285,7 @@ class Trainer:
             cfg.env.full_obs,
             seed=self._env_seed(),
             track_visits=cfg.analysis.visitation,
+            pipeline=cfg.pipeline,
         )
         env_transforms = [t for hook in self.method.hooks for t in hook.env_transforms()]
         base_policy = self.model.get_policy_operator()
@@ -283,7 +293,8 @@ class Trainer:
         for hook in self.method.hooks:
             policy = hook.wrap_policy(policy, self.ctx)
         if cfg.fast_rollout and not env_transforms and policy is base_policy:
-            return FastRollout(env, self.model, frames_per_batch, total)
+            rollout = PipelinedRollout if cfg.pipeline else FastRollout
+            return rollout(env, self.model, frames_per_batch, total)
         if env_transforms:
             env = TransformedEnv(env, Compose(*env_transforms))
         return Collector(

@@ -46,18 +46,24 @@ def make_gym_vector_env(
     num_workers: int = 1,
     full_obs: bool = False,
     track_visits: bool = False,
+    pipeline: bool = False,
 ) -> gym.vector.VectorEnv:
-    """A gymnasium vector env with autoreset disabled (TorchRL resets done envs itself)."""
+    """A gymnasium vector env with autoreset disabled (TorchRL resets done envs itself).
+
+    ``pipeline``: ``num_workers`` processes with two shards each, steppable one at a time.
+    """
     factory = make_counted_env if track_visits else make_env
     fns: list[Callable[[], gym.Env]] = [
         partial(factory, env_name, full_obs=full_obs) for _ in range(num_envs)
     ]
-    if num_workers <= 1:
+    if num_workers <= 1 and not pipeline:
         return SyncVectorEnv(fns, copy=False, autoreset_mode=AutoresetMode.DISABLED)
     from infodist.sharded_vector_env import ShardedVectorEnv
 
     info_keys = (VISITS_KEY,) if track_visits else ()
-    return ShardedVectorEnv(fns, num_workers=num_workers, info_keys=info_keys)
+    return ShardedVectorEnv(
+        fns, num_workers, info_keys=info_keys, shards_per_worker=2 if pipeline else 1
+    )
 
 
 class MiniGridVecEnv(EnvBase):
@@ -79,12 +85,15 @@ class MiniGridVecEnv(EnvBase):
         full_obs: bool = False,
         seed: int = 0,
         track_visits: bool = False,
+        pipeline: bool = False,
     ) -> None:
         super().__init__(batch_size=torch.Size([num_envs]), device="cpu")
         self.env_name = env_name
         self.num_envs = num_envs
         self.track_visits = track_visits
-        self._vec = make_gym_vector_env(env_name, num_envs, num_workers, full_obs, track_visits)
+        self._vec = make_gym_vector_env(
+            env_name, num_envs, num_workers, full_obs, track_visits, pipeline
+        )
         self._visits = np.zeros(num_envs, dtype=np.int64)
         obs_shape = self._vec.single_observation_space.shape
         self._return = np.zeros(num_envs, dtype=np.float32)
@@ -136,35 +145,85 @@ class MiniGridVecEnv(EnvBase):
             mask = np.ones(self.num_envs, dtype=bool)
         else:
             obs, _ = self._vec.reset(seed=seeds, options={"reset_mask": mask})
-        self._return[mask] = 0.0
-        self._length[mask] = 0
-        self._visits[mask] = 0
+        self._clear_episode_stats(mask)
         return self._observation_arrays(obs, np.zeros(self.num_envs, dtype=bool))
 
     def step_arrays(self, actions: np.ndarray) -> dict[str, np.ndarray]:
         """Step every env; returns observation, reward and [N, 1] flag arrays."""
         obs, reward, terminated, truncated, info = self._vec.step(actions)
+        return self._step_outputs(slice(None), obs, reward, terminated, truncated, info)
+
+    # -- per-shard numpy API (pipelined collection over worker processes) --------------------
+    @property
+    def shards(self) -> list[tuple[int, int]]:
+        """Env index ranges that step independently: one per worker process (or all envs)."""
+        return getattr(self._vec, "shards", [(0, self.num_envs)])
+
+    def step_shard_async(self, shard: int, actions: np.ndarray) -> None:
+        """Start stepping the envs of ``shard`` in its worker (a sharded env only)."""
+        self._vec.step_shard_async(shard, actions)
+
+    def step_shard_wait(self, shard: int) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """``(step outputs, observation arrays to act on next)`` of ``shard``'s envs: the
+        latter hold the reset observation of every env that was done (it was reset)."""
+        lo, hi = self.shards[shard]
+        obs, reward, terminated, truncated, info, fresh = self._vec.step_shard_wait(shard)
+        part = slice(lo, hi)
+        out = self._step_outputs(part, obs, reward, terminated, truncated, info)
+        done = out["done"][:, 0]
+        current = {key: out[key] for key in self.observation_keys}
+        if done.any():
+            mask = np.zeros(self.num_envs, dtype=bool)
+            mask[part] = done
+            self._clear_episode_stats(mask)
+            reset = self._observation_arrays(fresh, np.zeros(hi - lo, dtype=bool), part)
+            for key, value in reset.items():
+                current[key] = np.where(done.reshape(-1, *[1] * (value.ndim - 1)), value, out[key])
+        return out, current
+
+    @property
+    def observation_keys(self) -> tuple[str, ...]:
+        """The per-state arrays (``observation`` and the running episode statistics)."""
+        keys = ("observation", "success", "episode_return", "episode_length")
+        return (*keys, VISITS_KEY) if self.track_visits else keys
+
+    def _step_outputs(
+        self,
+        part: slice,
+        obs: np.ndarray,
+        reward: np.ndarray,
+        terminated: np.ndarray,
+        truncated: np.ndarray,
+        info: dict[str, np.ndarray],
+    ) -> dict[str, np.ndarray]:
         if self.track_visits:
-            self._visits[:] = info[VISITS_KEY]
+            self._visits[part] = info[VISITS_KEY]
         reward = reward.astype(np.float32)
-        self._return += reward
-        self._length += 1
-        out = self._observation_arrays(obs, terminated & (reward > 0))
+        self._return[part] += reward
+        self._length[part] += 1
+        out = self._observation_arrays(obs, terminated & (reward > 0), part)
         out["reward"] = reward[:, None]
         out["terminated"] = terminated[:, None].copy()
         out["truncated"] = truncated[:, None].copy()
         out["done"] = (terminated | truncated)[:, None]
         return out
 
-    def _observation_arrays(self, obs: np.ndarray, success: np.ndarray) -> dict[str, np.ndarray]:
+    def _clear_episode_stats(self, mask: np.ndarray) -> None:
+        self._return[mask] = 0.0
+        self._length[mask] = 0
+        self._visits[mask] = 0
+
+    def _observation_arrays(
+        self, obs: np.ndarray, success: np.ndarray, part: slice = slice(None)
+    ) -> dict[str, np.ndarray]:
         arrays = {
             "observation": np.array(obs, dtype=np.uint8, copy=True),
             "success": success[:, None].copy(),
-            "episode_return": self._return[:, None].copy(),
-            "episode_length": self._length[:, None].copy(),
+            "episode_return": self._return[part, None].copy(),
+            "episode_length": self._length[part, None].copy(),
         }
         if self.track_visits:
-            arrays[VISITS_KEY] = self._visits[:, None].copy()
+            arrays[VISITS_KEY] = self._visits[part, None].copy()
         return arrays
 
     def close(self, *, raise_if_closed: bool = True) -> None:
@@ -172,22 +231,37 @@ class MiniGridVecEnv(EnvBase):
         super().close(raise_if_closed=raise_if_closed)
 
 
-def random_action_rate(vec: gym.vector.VectorEnv, frames: int, warmup: int = 0) -> float:
+def random_action_rate(
+    vec: gym.vector.VectorEnv, frames: int, warmup: int = 0, pipelined: bool = False
+) -> float:
     """Env steps/s of ``vec`` (autoreset off) under uniform random actions: the ceiling
-    any training loop over the same vector env can approach. ``vec`` is closed after."""
+    any training loop over the same vector env can approach. ``pipelined`` steps a sharded
+    env shard by shard, keeping every worker busy, as ``PipelinedRollout`` does.
+    ``vec`` is closed after."""
     rng = np.random.default_rng(0)
     n = vec.num_envs
     try:
         vec.reset(seed=list(range(n)))
         steps, start = 0, time.perf_counter()
+        shards = vec.shards if pipelined else []
+        for shard, (lo, hi) in enumerate(shards):
+            vec.step_shard_async(shard, rng.integers(0, NUM_ACTIONS, hi - lo))
         while steps < frames + warmup:
             if warmup and steps >= warmup:
                 start, steps, warmup = time.perf_counter(), 0, 0
-            _, _, terminated, truncated, _ = vec.step(rng.integers(0, NUM_ACTIONS, n))
-            done = terminated | truncated
-            if done.any():
-                vec.reset(options={"reset_mask": done})
+            if pipelined:
+                for shard, (lo, hi) in enumerate(shards):
+                    vec.step_shard_wait(shard)  # done envs were reset by their worker
+                    vec.step_shard_async(shard, rng.integers(0, NUM_ACTIONS, hi - lo))
+            else:
+                _, _, terminated, truncated, _ = vec.step(rng.integers(0, NUM_ACTIONS, n))
+                done = terminated | truncated
+                if done.any():
+                    vec.reset(options={"reset_mask": done})
             steps += n
-        return steps / (time.perf_counter() - start)
+        elapsed = time.perf_counter() - start
+        for shard in range(len(shards)):
+            vec.step_shard_wait(shard)
+        return steps / elapsed
     finally:
         vec.close()

@@ -9,9 +9,17 @@ from infodist.rollout import sample_categorical
 from infodist.trainer import Trainer
 
 
-def collect(make_cfg, fast: bool, batches: int = 3):
+def collect(
+    make_cfg, fast: bool, batches: int = 3, workers: int = 1, envs: int = 6, pipeline=False
+):
     cfg = make_cfg(
-        f"fast_rollout={str(fast).lower()}", "num_envs=6", "num_steps=40", "total_frames=720"
+        f"fast_rollout={str(fast).lower()}",
+        f"num_envs={envs}",
+        "num_steps=40",
+        f"total_frames={envs * 120}",
+        f"num_workers={workers}",
+        f"pipeline={str(pipeline).lower()}",
+        "analysis.visitation=true",
     )
     trainer = Trainer(cfg)
     collector = trainer.make_collector()
@@ -39,19 +47,59 @@ def test_sample_categorical_draws_what_categorical_draws(shape):
         assert torch.equal(log_prob, expected_log_prob)
 
 
-@pytest.mark.parametrize("env", ["multiroom_n1", "multiroom_lava"])
-def test_fast_and_plain_paths_give_the_same_batches(make_cfg, env):
-    fast, fast_kind = collect(lambda *o: make_cfg(*o, f"env={env}"), True)
-    plain, plain_kind = collect(lambda *o: make_cfg(*o, f"env={env}"), False)
-    assert (fast_kind, plain_kind) == ("FastRollout", "Collector")
+def assert_same_batches(fast, plain, atol: float = 0.0) -> None:
     dones = 0
     for a, b in zip(fast, plain, strict=True):
         keys = set(a.keys(include_nested=True, leaves_only=True))
         assert keys <= set(b.keys(include_nested=True, leaves_only=True))
         for key in keys:
-            torch.testing.assert_close(a.get(key), b.get(key), rtol=0, atol=0, msg=str(key))
+            tol = atol if a.get(key).is_floating_point() else 0.0
+            torch.testing.assert_close(a.get(key), b.get(key), rtol=0, atol=tol, msg=str(key))
         dones += int(a.get(("next", "done")).sum())
     assert dones > 0, "the batches must cover episode ends and resets"
+
+
+@pytest.mark.parametrize("env", ["multiroom_n1", "multiroom_lava"])
+def test_fast_and_plain_paths_give_the_same_batches(make_cfg, env):
+    fast, fast_kind = collect(lambda *o: make_cfg(*o, f"env={env}"), True)
+    plain, plain_kind = collect(lambda *o: make_cfg(*o, f"env={env}"), False)
+    assert (fast_kind, plain_kind) == ("FastRollout", "Collector")
+    assert_same_batches(fast, plain)
+
+
+@pytest.mark.parametrize(
+    ("envs", "workers", "pipeline", "atol", "kind"),
+    [
+        (16, 1, True, 0.0, "PipelinedRollout"),
+        (12, 2, True, 1e-6, "PipelinedRollout"),
+        (6, 2, False, 0.0, "FastRollout"),
+    ],
+)
+def test_env_workers_give_the_same_batches(make_cfg, envs, workers, pipeline, atol, kind):
+    """Env worker processes, pipelined or not, change nothing about the data.
+
+    Pipelined, each shard's actions are computed on its rows alone: bit for bit the batched
+    policy when shards have a multiple of 8 rows (the default 16 envs in 2 shards; MKL's GEMM
+    then computes each row as in the full batch); with 3-row shards the log-probs may differ
+    in the last bit. The actions are the same draws either way.
+    """
+    cfg = lambda *o: make_cfg(*o, "env=multiroom_n1")  # noqa: E731
+    workers_run, workers_kind = collect(cfg, True, workers=workers, envs=envs, pipeline=pipeline)
+    single, single_kind = collect(cfg, True, envs=envs)
+    assert (workers_kind, single_kind) == (kind, "FastRollout")
+    assert "offpath_visits" in workers_run[0].get("next").keys()  # noqa: SIM118
+    assert_same_batches(workers_run, single, atol)
+    plain, _ = collect(cfg, False, workers=workers, envs=envs, pipeline=pipeline)
+    assert_same_batches(workers_run, plain, atol)
+
+
+def test_pipelined_raw_rate_steps_every_shard():
+    from infodist.vector_env import make_gym_vector_env, random_action_rate
+
+    vec = make_gym_vector_env("multiroom_n1", 4, 1, pipeline=True)
+    assert vec.shards == [(0, 2), (2, 4)]
+    assert random_action_rate(vec, 400, pipelined=True) > 0
+    assert vec.closed
 
 
 def test_fast_path_keeps_the_learning_curve(make_cfg, tmp_path):

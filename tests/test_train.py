@@ -145,7 +145,9 @@ def test_kill_and_rerun_resumes_from_last_checkpoint(tmp_path):
     killed_at = load_checkpoint(ckpt)["updates"]
     assert 10 <= killed_at < 100, "the run finished before it could be killed"
     rows_before = len(read_metrics(run_dir))
-    assert rows_before - killed_at < 5
+    # At most one interval lost: a kill can land after update 5k+5 is logged but before its
+    # checkpoint is renamed into place.
+    assert rows_before - killed_at <= 5
 
     result = run_module("infodist.train", *args)
     assert result.returncode == 0, result.stderr
