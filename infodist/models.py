@@ -22,13 +22,16 @@ HIDDEN = 64
 
 def patches_2x2(x: torch.Tensor) -> torch.Tensor:
     """im2col of a 2x2, stride-1 convolution on channels-last maps: [N, H, W, C] ->
-    [N, H-1, W-1, 4C], ordered (row offset, column offset, channel) like ``conv2x2_weight``."""
-    return torch.cat([x[:, :-1, :-1], x[:, :-1, 1:], x[:, 1:, :-1], x[:, 1:, 1:]], dim=-1)
+    [N, H-1, W-1, 4C], ordered (channel, row offset, column offset) as a ``Conv2d`` weight
+    is stored, so ``conv2x2_weight`` is a view, not a copy."""
+    n, h, w, c = x.shape
+    shifted = (x[:, :-1, :-1], x[:, :-1, 1:], x[:, 1:, :-1], x[:, 1:, 1:])
+    return torch.stack(shifted, dim=-1).reshape(n, h - 1, w - 1, 4 * c)
 
 
 def conv2x2_weight(conv: nn.Conv2d) -> torch.Tensor:
     """A 2x2 ``Conv2d`` weight [O, C, 2, 2] as the [O, 4C] matrix for ``patches_2x2``."""
-    return conv.weight.permute(0, 2, 3, 1).reshape(conv.out_channels, -1)
+    return conv.weight.reshape(conv.out_channels, -1)
 
 
 class ConvEncoder(nn.Module):
@@ -37,10 +40,10 @@ class ConvEncoder(nn.Module):
     The parameters are torch-ac's ``nn.Conv2d`` layers (``net``; same init and state-dict
     keys), but ``forward`` computes each 2x2 convolution as im2col + one matrix product on
     channels-last maps, and applies the first ReLU after the pooling (max and ReLU commute).
-    On 7x7 inputs that is the same function, 1.5x (minibatch of 256) to 2x (one step of
-    16 envs) faster than the oneDNN convolutions with their backward, which dominate
-    PPO's update time here (docs/benchmarks.md); the outputs are equal to
-    ``net(x)`` and the gradients equal up to float summation order (``tests/test_models.py``).
+    The same function, faster on these tiny maps than the oneDNN convolutions
+    (``scripts/bench_encoder.py``: 1.3x for forward + backward on a PPO minibatch of 256,
+    1.7x for a 16-env policy step); outputs and gradients equal ``net``'s up to float
+    summation order (``tests/test_models.py``).
     """
 
     def __init__(self, obs_shape: tuple[int, int, int]) -> None:
