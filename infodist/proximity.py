@@ -104,5 +104,22 @@ def ensemble_mse(
     return F.mse_loss(predictions, targets.expand_as(predictions))
 
 
+def paired_mse(
+    ensemble: ProximityEnsemble,
+    first: tuple[torch.Tensor, torch.Tensor],
+    second: tuple[torch.Tensor, torch.Tensor],
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``ensemble_mse`` of two (states, targets) sets from one forward pass over both, and
+    that pass's detached [K, len(first) + len(second)] predictions."""
+    predictions = ensemble(torch.cat([first[0], second[0]]))
+    split = len(first[0])
+    losses = []
+    for part, targets in ((predictions[:, :split], first[1]), (predictions[:, split:], second[1])):
+        losses.append(F.mse_loss(part, targets.expand_as(part)))
+    return losses[0], losses[1], predictions.detach()
+
+
 def make_proximity_optimizer(ensemble: ProximityEnsemble, lr: float = 1e-3) -> torch.optim.Adam:
-    return torch.optim.Adam(ensemble.parameters(), lr=lr)
+    # foreach: the same update bit for bit as the per-tensor loop, in far fewer kernels for
+    # the ensemble's K x 10 parameter tensors.
+    return torch.optim.Adam(ensemble.parameters(), lr=lr, foreach=True)

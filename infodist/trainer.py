@@ -174,8 +174,9 @@ class Trainer:
             self.model.load_state_dict(load_checkpoint(cfg.init_from)["model"])
         self.method = make_method(cfg)
         self.loss_module = make_loss(cfg, self.model)
+        # foreach: bit for bit the per-tensor Adam (tests/test_ppo.py), in fewer kernels.
         self.optimizer = torch.optim.Adam(
-            optimizer_groups(self.loss_module), lr=self.ppo.lr, eps=self.ppo.adam_eps
+            optimizer_groups(self.loss_module), lr=self.ppo.lr, eps=self.ppo.adam_eps, foreach=True
         )
         self.gae = make_gae(self.model, self.ppo)
         self.ctx = TrainContext(cfg, self.model, self.loss_module, self.optimizer, self.run_dir)

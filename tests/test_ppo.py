@@ -45,3 +45,20 @@ def test_loss_total_sums_only_loss_terms():
         {"loss_a": torch.tensor(1.0), "loss_b": torch.tensor(2.0), "entropy": torch.tensor(5.0)}, []
     )
     assert float(loss_total(out)) == 3.0
+
+
+def test_foreach_adam_is_the_per_tensor_adam_bit_for_bit():
+    """The trainer's and the proximity ensemble's ``foreach=True`` changes no number."""
+    params = {}
+    for foreach in (False, True):
+        torch.manual_seed(0)
+        model = make_actor_critic((7, 7, 3), 7)
+        optimizer = torch.optim.Adam(model.parameters(), lr=1e-3, eps=1e-8, foreach=foreach)
+        for step in range(5):
+            torch.manual_seed(step)
+            for p in model.parameters():
+                p.grad = torch.randn_like(p)
+            optimizer.step()
+        params[foreach] = [p.detach().clone() for p in model.parameters()]
+    for a, b in zip(params[False], params[True], strict=True):
+        assert torch.equal(a, b)

@@ -17,6 +17,7 @@ from infodist.proximity import (
     ProximityEnsemble,
     ensemble_mse,
     make_proximity_optimizer,
+    paired_mse,
     proximity_targets,
 )
 from infodist.state_buffer import StateBuffer
@@ -161,6 +162,16 @@ def test_transforms_on_a_stored_batch():
     assert torch.equal(nxt.get("done"), done)  # termination kept
     assert torch.allclose(nxt.get("proximity").squeeze(-1), model.proximity(next_obs))
     assert torch.allclose(nxt.get("proximity_uncertainty").squeeze(-1), model.uncertainty(next_obs))
+
+
+def test_paired_mse_is_two_ensemble_mse_terms():
+    model = ensemble()
+    a, b = random_obs(8, seed=3), random_obs(6, seed=4)
+    ta, tb = torch.rand(8), torch.zeros(6)
+    first, second, predictions = paired_mse(model, (a, ta), (b, tb))
+    assert predictions.shape == (3, 14) and not predictions.requires_grad
+    torch.testing.assert_close(first, ensemble_mse(model, a, ta))
+    torch.testing.assert_close(second, ensemble_mse(model, b, tb))
 
 
 def trajectory_batch(num_envs: int = 3, steps: int = 6) -> TensorDict:

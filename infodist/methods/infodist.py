@@ -38,6 +38,7 @@ from infodist.proximity import (
     ensemble_mse,
     failure_targets,
     make_proximity_optimizer,
+    paired_mse,
     proximity_targets,
 )
 from infodist.state_buffer import StateBuffer
@@ -288,23 +289,27 @@ class InfODistHook(TrainingHook):
         success_obs, success_targets = self.sample_success(self.proximity_samples)
         failure_obs, failure_targets_ = self.failure_buffer.sample(self.proximity_samples)
         totals = {"loss": 0.0, "loss_success": 0.0, "loss_failure": 0.0}
+        f_success, f_failure = [], []
         steps = 0
         for _ in range(self.proximity_epochs):
             success_rows = torch.randperm(len(success_obs)).split(self.proximity_batch_size)
             failure_rows = torch.randperm(len(failure_obs)).split(self.proximity_batch_size)
             for s_rows, f_rows in zip(success_rows, failure_rows, strict=False):
-                success_loss = ensemble_mse(
-                    self.ensemble, success_obs[s_rows], success_targets[s_rows]
-                )
-                failure_loss = ensemble_mse(
-                    self.ensemble, failure_obs[f_rows], failure_targets_[f_rows]
+                success_loss, failure_loss, predictions = paired_mse(
+                    self.ensemble,
+                    (success_obs[s_rows], success_targets[s_rows]),
+                    (failure_obs[f_rows], failure_targets_[f_rows]),
                 )
                 self._step(success_loss + failure_loss)
+                f = ProximityEnsemble.proximity_of(predictions)
+                f_success.append(f[: len(s_rows)])
+                f_failure.append(f[len(s_rows) :])
                 totals["loss_success"] += success_loss.item()
                 totals["loss_failure"] += failure_loss.item()
                 totals["loss"] += success_loss.item() + failure_loss.item()
                 steps += 1
         metrics = {f"proximity/{k}": v / max(steps, 1) for k, v in totals.items()}
-        metrics["proximity/f_success"] = float(self.ensemble.proximity(success_obs).mean())
-        metrics["proximity/f_failure"] = float(self.ensemble.proximity(failure_obs).mean())
+        # The mean proximity the ensemble gave the round's samples, as it trained on them.
+        metrics["proximity/f_success"] = float(torch.cat(f_success).mean())
+        metrics["proximity/f_failure"] = float(torch.cat(f_failure).mean())
         return metrics
