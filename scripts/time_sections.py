@@ -98,7 +98,8 @@ def main() -> None:
             vec = collector.env._vec
             vec.step = timed(totals, "collect: env step", vec.step)
             vec.reset = timed(totals, "collect: env reset", vec.reset)
-            collector._policy = timed(totals, "collect: policy", collector._policy)
+            if hasattr(collector, "_policy"):  # absent before the second speed round
+                collector._policy = timed(totals, "collect: policy", collector._policy)
         batches = iter(collector)
         buffer = make_minibatch_buffer(cfg.num_envs * cfg.num_steps, cfg.minibatch_size)
         for iteration in range(WARMUP + args.iterations):
