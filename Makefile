@@ -33,7 +33,8 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check infodist transforms losses tests scripts
 	$(VENV)/bin/ruff format --check infodist transforms losses tests scripts
 
-## Throughput benchmark: raw env rate vs our training loop vs torch-ac (docs/benchmarks.md).
+## Throughput benchmark: raw env rate vs our training loop vs torch-ac (docs/benchmarks.md);
+## ~15 min on 2 cores (every row 3 times). ARGS="--no-scaling --repeats 1" for a quick look.
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e ".[bench]"
 	$(PY) -m infodist.bench $(ARGS)

@@ -102,16 +102,25 @@ def test_pipelined_raw_rate_steps_every_shard():
     assert vec.closed
 
 
-def test_fast_path_keeps_the_learning_curve(make_cfg, tmp_path):
+@pytest.mark.parametrize(
+    "variant",
+    [
+        ("fast_rollout=false",),
+        # 16 envs in two shards of 8: the pipelined policy is bit for bit the batched one.
+        ("pipeline=true", "num_envs=16", "num_steps=16"),
+    ],
+)
+def test_fast_path_keeps_the_learning_curve(make_cfg, tmp_path, variant):
     """Speed work must not change learning: identical metrics with either collection path."""
     rows = []
-    for fast in (True, False):
-        run_dir = tmp_path / f"fast-{fast}"
-        cfg = make_cfg(f"fast_rollout={str(fast).lower()}", "total_frames=512", run_dir=run_dir)
+    shape = [o for o in variant if o.startswith(("num_envs", "num_steps"))]
+    for name, overrides in (("default", shape), ("variant", list(variant))):
+        run_dir = tmp_path / name
+        cfg = make_cfg(*overrides, "total_frames=512", run_dir=run_dir)
         Trainer(cfg).train()
         text = (run_dir / "metrics.csv").read_text().splitlines()
         header = text[0].split(",")
         keep = [i for i, name in enumerate(header) if not name.startswith("time/")]
         rows.append([[line.split(",")[i] for i in keep] for line in text])
-    assert len(rows[0]) == 5
+    assert len(rows[0]) >= 3  # header + at least two updates
     assert rows[0] == rows[1]
