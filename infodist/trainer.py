@@ -46,6 +46,9 @@ from infodist.vector_env import (
 )
 
 SUMMARY_NAME = "summary.json"
+#: What a checkpoint must hold to resume a run (``batch_transforms`` may be absent: older
+#: checkpoints, stateless transforms).
+RESUME_STATE_KEYS = ("model", "loss", "optimizer", "hooks", "frames", "updates", "rng")
 logging.getLogger("torchrl").setLevel(logging.WARNING)
 #: Config keys that may change between a run and its resume (budgets, logging, collection
 #: mechanics); the cache key (infodist.cache.stage_key) ignores them too.
@@ -193,15 +196,34 @@ class Trainer:
             return False
         state = load_checkpoint(self.ckpt_path)
         check_resumable(state["config"], self.cfg, self.ckpt_path)
-        self.model.load_state_dict(state["model"])
-        self.loss_module.load_state_dict(state["loss"])
-        self.optimizer.load_state_dict(state["optimizer"])
-        for hook, hook_state in zip(self.method.hooks, state["hooks"], strict=True):
-            hook.load_state_dict(hook_state)
-        for transform, transform_state in zip(
-            self.method.batch_transforms, state["batch_transforms"], strict=True
-        ):
-            transform.load_state_dict(transform_state)
+        transforms = self.method.batch_transforms
+        # Checkpoints from before batch-transform state was saved resume stateless transforms.
+        transform_states = state.get("batch_transforms")
+        if transform_states is None and not any(t.state_dict() for t in transforms):
+            transform_states = [{} for _ in transforms]
+        missing = [key for key in RESUME_STATE_KEYS if key not in state]
+        if transform_states is None:
+            missing.append("batch_transforms")
+        if missing:
+            raise CheckpointError(
+                f"checkpoint {str(self.ckpt_path)!r} lacks {', '.join(missing)} (written by an "
+                "older infodist?), so this run cannot resume from it; delete the run directory "
+                "to retrain, or pass another run_dir"
+            )
+        try:
+            self.model.load_state_dict(state["model"])
+            self.loss_module.load_state_dict(state["loss"])
+            self.optimizer.load_state_dict(state["optimizer"])
+            for hook, hook_state in zip(self.method.hooks, state["hooks"], strict=True):
+                hook.load_state_dict(hook_state)
+            for transform, transform_state in zip(transforms, transform_states, strict=True):
+                transform.load_state_dict(transform_state)
+        except (RuntimeError, ValueError, KeyError) as exc:
+            raise CheckpointError(
+                f"checkpoint {str(self.ckpt_path)!r} does not fit this run's networks or method "
+                f"state ({exc.__class__.__name__}: {str(exc).splitlines()[0][:200]}); delete the "
+                "run directory to retrain, or pass another run_dir"
+            ) from None
         self.ctx.frames, self.ctx.updates = state["frames"], state["updates"]
         self.frames_to_threshold = state.get("frames_to_threshold")
         set_rng_state(state["rng"])

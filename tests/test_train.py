@@ -167,6 +167,38 @@ def test_resume_refuses_a_different_config(make_cfg, tmp_path):
         Trainer(make_cfg("lr=0.5", run_dir=run_dir))
 
 
+def test_resume_from_an_older_checkpoint_format(make_cfg, tmp_path):
+    """Checkpoints from before batch-transform state was saved still resume (stateless
+    transforms); one that lacks what a resume needs is refused in one sentence."""
+    import torch
+
+    run_dir = tmp_path / "run"
+    Trainer(make_cfg(run_dir=run_dir)).train()
+    path = run_dir / CHECKPOINT_NAME
+    state = load_checkpoint(path)
+    del state["batch_transforms"]
+    torch.save(state, path)
+    resumed = Trainer(make_cfg("total_frames=384", run_dir=run_dir))
+    assert resumed.resumed and resumed.ctx.frames == 256
+    del state["optimizer"]
+    torch.save(state, path)
+    with pytest.raises(CheckpointError, match="lacks optimizer"):
+        Trainer(make_cfg("total_frames=384", run_dir=run_dir))
+
+
+def test_resume_refuses_a_checkpoint_of_other_networks(make_cfg, tmp_path):
+    import torch
+
+    run_dir = tmp_path / "run"
+    Trainer(make_cfg(run_dir=run_dir)).train()
+    path = run_dir / CHECKPOINT_NAME
+    state = load_checkpoint(path)
+    state["model"] = {key: value[:1] for key, value in state["model"].items()}
+    torch.save(state, path)
+    with pytest.raises(CheckpointError, match="does not fit this run's networks"):
+        Trainer(make_cfg("total_frames=384", run_dir=run_dir))
+
+
 @pytest.mark.parametrize("logger", ["tensorboard", "wandb"])
 def test_optional_logger_backends(make_cfg, tmp_path, monkeypatch, logger):
     monkeypatch.setenv("WANDB_MODE", "disabled")
