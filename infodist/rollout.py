@@ -126,8 +126,10 @@ class PipelinedRollout(FastRollout):
 
     Per step it draws the Exp(1) race noise for all envs at once, as the batched policy
     does, and each shard's rows of the networks do not depend on the other rows, so the
-    batch is the same as ``FastRollout``'s (``tests/test_rollout.py``). Every shard's step
-    is waited for before the batch is returned, so PPO updates with idle workers.
+    batch is the same as ``FastRollout``'s: bit for bit when shards have a multiple of 8
+    envs, to the last bit of the log-probs otherwise (``tests/test_rollout.py``). Every
+    shard's step is waited for before the batch is returned, so PPO updates with idle
+    workers. Measured speed: docs/benchmarks.md (a gain from 32 envs, not at 16 on 2 cores).
     """
 
     def __init__(self, env: MiniGridVecEnv, model, frames_per_batch: int, total_frames: int):
