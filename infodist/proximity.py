@@ -100,7 +100,11 @@ def ensemble_mse(
     ensemble: ProximityEnsemble, obs: torch.Tensor, targets: torch.Tensor
 ) -> torch.Tensor:
     """Plain MSE of every member against the same targets, averaged over members and states."""
-    predictions = ensemble(obs)
+    return members_mse(ensemble(obs), targets)
+
+
+def members_mse(predictions: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
+    """MSE of [K, N] member predictions against [N] targets shared by every member."""
     return F.mse_loss(predictions, targets.expand_as(predictions))
 
 
@@ -113,10 +117,11 @@ def paired_mse(
     that pass's detached [K, len(first) + len(second)] predictions."""
     predictions = ensemble(torch.cat([first[0], second[0]]))
     split = len(first[0])
-    losses = []
-    for part, targets in ((predictions[:, :split], first[1]), (predictions[:, split:], second[1])):
-        losses.append(F.mse_loss(part, targets.expand_as(part)))
-    return losses[0], losses[1], predictions.detach()
+    return (
+        members_mse(predictions[:, :split], first[1]),
+        members_mse(predictions[:, split:], second[1]),
+        predictions.detach(),
+    )
 
 
 def make_proximity_optimizer(ensemble: ProximityEnsemble, lr: float = 1e-3) -> torch.optim.Adam:

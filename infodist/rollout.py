@@ -17,7 +17,7 @@ import torch
 from tensordict import TensorDict
 
 from infodist.models import policy_networks
-from infodist.vector_env import MiniGridVecEnv
+from infodist.vector_env import MiniGridVecEnv, where_done
 
 FLAG_KEYS = ("done", "terminated", "truncated")
 
@@ -56,8 +56,6 @@ class FastRollout:
         self.steps = frames_per_batch // env.num_envs
         self.total_frames = total_frames
         self._current = env.reset_arrays()
-        #: Per-step keys of the env's observation arrays, stored at the root and in "next".
-        self.obs_keys = tuple(self._current)
 
     def __iter__(self) -> Iterator[TensorDict]:
         collected = 0
@@ -66,11 +64,10 @@ class FastRollout:
             collected += batch.numel()
             yield batch
 
-    def _buffers(self) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-        """Empty ``[num_envs, steps]`` arrays for the root and the ``next`` entries."""
+    def _buffers(self, like: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Empty ``[num_envs, steps, ...]`` arrays for per-step ``[num_envs, ...]`` ones."""
         n, steps = self.env.num_envs, self.steps
-        root = {k: np.empty((n, steps, *v.shape[1:]), v.dtype) for k, v in self._current.items()}
-        return root, {}
+        return {k: np.empty((n, steps, *v.shape[1:]), v.dtype) for k, v in like.items()}
 
     def _batch(self, root, nxt, actions, log_probs) -> TensorDict:
         n, steps = self.env.num_envs, self.steps
@@ -92,7 +89,7 @@ class FastRollout:
     @torch.no_grad()
     def rollout(self) -> TensorDict:
         n, steps = self.env.num_envs, self.steps
-        root, nxt = self._buffers()
+        root, nxt = self._buffers(self._current), {}
         actions = torch.empty(n, steps, dtype=torch.int64)
         log_probs = torch.empty(n, steps)
         for t in range(steps):
@@ -102,18 +99,13 @@ class FastRollout:
             actions[:, t] = action
             log_probs[:, t] = log_prob
             out = self.env.step_arrays(action.numpy())
-            if not nxt:
-                nxt.update({k: np.empty((n, steps, *v.shape[1:]), v.dtype) for k, v in out.items()})
+            nxt = nxt or self._buffers(out)
             for key, value in out.items():
                 nxt[key][:, t] = value
             done = out["done"][:, 0]
-            self._current = {key: out[key] for key in self.obs_keys}
+            self._current = {key: out[key] for key in self._current}
             if done.any():
-                fresh = self.env.reset_arrays(done)
-                for key in self.obs_keys:
-                    self._current[key] = np.where(
-                        done.reshape(-1, *[1] * (fresh[key].ndim - 1)), fresh[key], out[key]
-                    )
+                self._current = where_done(done, self.env.reset_arrays(done), self._current)
         return self._batch(root, nxt, actions, log_probs)
 
     def shutdown(self) -> None:
@@ -141,7 +133,7 @@ class PipelinedRollout(FastRollout):
     def rollout(self) -> TensorDict:
         n, steps = self.env.num_envs, self.steps
         shards = self.env.shards
-        root, nxt = self._buffers()
+        root, nxt = self._buffers(self._current), {}
         actions = torch.empty(n, steps, dtype=torch.int64)
         log_probs = torch.empty(n, steps)
         current = {key: value.copy() for key, value in self._current.items()}
@@ -150,7 +142,7 @@ class PipelinedRollout(FastRollout):
             lo, hi = shards[shard]
             out, fresh = self.env.step_shard_wait(shard)
             if not nxt:
-                nxt.update({k: np.empty((n, steps, *v.shape[1:]), v.dtype) for k, v in out.items()})
+                nxt.update(self._buffers(out))
             for key, value in out.items():
                 nxt[key][lo:hi, t] = value
             for key, value in fresh.items():

@@ -186,7 +186,7 @@ class ShardedVectorEnv(gym.vector.VectorEnv):
 
     @property
     def shards(self) -> list[tuple[int, int]]:
-        """The ``(lo, hi)`` env index range of each worker."""
+        """The ``(lo, hi)`` env index range of each shard (``shards_per_worker`` per worker)."""
         return list(self._shards)
 
     def step_shard_async(self, shard: int, actions: np.ndarray) -> None:

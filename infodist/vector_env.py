@@ -35,6 +35,17 @@ def worker_seeds(seed: int, num_envs: int) -> list[int]:
     return [int(child.generate_state(1, dtype=np.uint32)[0]) for child in children]
 
 
+def where_done(
+    done: np.ndarray, fresh: dict[str, np.ndarray], current: dict[str, np.ndarray]
+) -> dict[str, np.ndarray]:
+    """Per key, ``fresh``'s rows where ``done`` holds and ``current``'s elsewhere: the
+    observation arrays to act on after the done envs were reset."""
+    return {
+        key: np.where(done.reshape(-1, *[1] * (value.ndim - 1)), value, current[key])
+        for key, value in fresh.items()
+    }
+
+
 def make_counted_env(env_name: str, full_obs: bool = False) -> gym.Env:
     """An env that also reports visits to an off-path cell (``info["offpath_visits"]``)."""
     return OffPathVisitCounter(make_env(env_name, full_obs=full_obs))
@@ -177,8 +188,7 @@ class MiniGridVecEnv(EnvBase):
             mask[part] = done
             self._clear_episode_stats(mask)
             reset = self._observation_arrays(fresh, np.zeros(hi - lo, dtype=bool), part)
-            for key, value in reset.items():
-                current[key] = np.where(done.reshape(-1, *[1] * (value.ndim - 1)), value, out[key])
+            current = where_done(done, reset, current)
         return out, current
 
     @property

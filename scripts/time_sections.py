@@ -5,8 +5,9 @@
 Builds the trainer for the given overrides, then times, per iteration of 2,048 frames:
 collection split into the vector env's ``step`` and ``reset``, the policy, and the rest
 (the rollout's array bookkeeping); the method's hooks and batch transforms; GAE; and the PPO
-update split into minibatch sampling, loss forward, backward, gradient clipping, the Adam
-step and the metric read-out. Mean over ``--iterations`` after 2 warm-up iterations.
+update (the real ``ppo_update``, its calls timed in place) split into minibatch sampling,
+loss forward, backward, gradient clipping, the Adam step and the rest (metric read-out and
+loop). Mean over ``--iterations`` after 2 warm-up iterations.
 The numbers for docs/benchmarks.md ("after") come from this script.
 """
 
@@ -16,13 +17,14 @@ import argparse
 import tempfile
 import time
 from collections import defaultdict
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import ExitStack, contextmanager
 from typing import Any
 
 import torch
 
 from infodist.config import compose
-from infodist.ppo import COLLECTION_ONLY_KEYS, loss_total, make_minibatch_buffer
+from infodist.ppo import make_minibatch_buffer, ppo_update
 from infodist.trainer import Trainer, trainable_frames
 
 WARMUP = 2
@@ -39,39 +41,40 @@ def timed(totals: dict[str, float], key: str, fn: Callable[..., Any]) -> Callabl
     return wrapper
 
 
+@contextmanager
+def patched(owner: Any, name: str, totals: dict[str, float], key: str) -> Iterator[None]:
+    """Time every call of ``owner.name`` into ``totals[key]`` while the block runs."""
+    own = name in vars(owner)
+    original = getattr(owner, name)
+    setattr(owner, name, timed(totals, key, original))
+    try:
+        yield
+    finally:
+        if own:
+            setattr(owner, name, original)
+        else:
+            delattr(owner, name)  # the class attribute shows through again
+
+
 def ppo_sections(trainer: Trainer, batch, buffer, totals: dict[str, float]) -> None:
-    """``ppo_update``'s loop with a clock around each part (same calls, same order)."""
-    loss_module, optimizer, cfg = trainer.loss_module, trainer.optimizer, trainer.ppo
-    groups = [group["params"] for group in optimizer.param_groups]
-    buffer.empty()
-    buffer.extend(batch.reshape(-1).exclude(*COLLECTION_ONLY_KEYS))
-    minibatches = -(-batch.numel() // cfg.minibatch_size)
-    clock = time.perf_counter
-    for _ in range(cfg.epochs * minibatches):
-        t0 = clock()
-        minibatch = buffer.sample()
-        t1 = clock()
-        losses = loss_module(minibatch)
-        total = loss_total(losses)
-        t2 = clock()
-        optimizer.zero_grad(set_to_none=True)
-        total.backward()
-        t3 = clock()
-        grad_norm = sum(torch.nn.utils.clip_grad_norm_(p, cfg.max_grad_norm) for p in groups)
-        t4 = clock()
-        optimizer.step()
-        t5 = clock()
-        _ = {k: float(v.detach()) for k, v in losses.items() if v.numel() == 1}, float(grad_norm)
-        t6 = clock()
-        for key, seconds in (
-            ("update: minibatch sampling", t1 - t0),
-            ("update: ClipPPOLoss forward", t2 - t1),
-            ("update: backward", t3 - t2),
-            ("update: grad clipping", t4 - t3),
-            ("update: Adam step", t5 - t4),
-            ("update: metrics", t6 - t5),
-        ):
-            totals[key] += seconds
+    """The real ``ppo_update``, with a clock around its sampling, loss, backward, clipping
+    and Adam calls; what is left of its time is the metric read-out and the loop."""
+    sections = (
+        (buffer, "sample", "update: minibatch sampling"),
+        (trainer.loss_module, "forward", "update: ClipPPOLoss forward"),
+        (torch.autograd, "backward", "update: backward"),
+        (torch.nn.utils, "clip_grad_norm_", "update: grad clipping"),
+        (trainer.optimizer, "step", "update: Adam step"),
+    )
+    with ExitStack() as stack:
+        for owner, name, key in sections:
+            stack.enter_context(patched(owner, name, totals, key))
+        start = time.perf_counter()
+        ppo_update(batch, trainer.loss_module, trainer.optimizer, buffer, trainer.ppo)
+        elapsed = time.perf_counter() - start
+    timed_parts = sum(totals[key] for *_, key in sections)
+    totals["update (all)"] += elapsed
+    totals["update: metrics and loop"] = totals["update (all)"] - timed_parts
 
 
 def main() -> None:
@@ -118,9 +121,7 @@ def main() -> None:
             with torch.no_grad():
                 trainer.gae(batch)
             totals["GAE"] += time.perf_counter() - start
-            start = time.perf_counter()
             ppo_sections(trainer, trainable_frames(batch), buffer, totals)
-            totals["update (all)"] += time.perf_counter() - start
         collector.shutdown()
     inner = ("collect: env step", "collect: env reset", "collect: policy")
     totals["collect: rest (array bookkeeping)"] = totals["collect (all)"] - sum(

@@ -70,11 +70,12 @@ def batch_predictions(
     (terminal steps and the last step) evaluated. If the batch does not have that structure
     (checked by comparing the observations), everything is evaluated.
     """
-    if done is None or obs.ndim < 5 or obs.shape[-4] < 2:
-        both = ensemble(torch.cat([obs, next_obs]))
-        return both[:, : len(obs)], both[:, len(obs) :]
-    carried = ~done.reshape(done.shape[: obs.ndim - 3])[..., :-1]
-    if not torch.equal(next_obs[..., :-1, :, :, :][carried], obs[..., 1:, :, :, :][carried]):
+    structured = done is not None and obs.ndim >= 5 and obs.shape[-4] >= 2
+    if structured:
+        carried = ~done.reshape(done.shape[: obs.ndim - 3])[..., :-1]
+        shifted, following = next_obs[..., :-1, :, :, :], obs[..., 1:, :, :, :]
+        structured = torch.equal(shifted[carried], following[carried])
+    if not structured:
         both = ensemble(torch.cat([obs, next_obs]))
         return both[:, : len(obs)], both[:, len(obs) :]
     pred_s = ensemble(obs)
