@@ -87,14 +87,23 @@ def demo_layout_seeds(seed: int, count: int) -> list[int]:
     return [int(s) for s in stream.generate_state(count, dtype=np.uint32)]
 
 
-def play_episode(env: gym.Env, layout_seed: int, demonstrator: Demonstrator):
-    """One episode; returns its observations (terminal one included) and whether it succeeded."""
+def play_episode(
+    env: gym.Env, layout_seed: int, demonstrator: Demonstrator, full_grid: bool = False
+):
+    """One episode; returns its observations (terminal one included) and whether it succeeded.
+
+    ``full_grid`` records the full grid of each state while the demonstrator still acts on the
+    env's own observation (a full-view proximity beside a 7x7 policy)."""
+
+    def record(obs: np.ndarray) -> np.ndarray:
+        return np.array(env.unwrapped.full_image()) if full_grid else obs
+
     obs, _ = env.reset(seed=layout_seed)
     demonstrator.start(env)
-    states = [obs]
+    states = [record(obs)]
     while True:
         obs, reward, terminated, truncated, _ = env.step(demonstrator.act(obs))
-        states.append(obs)
+        states.append(record(obs))
         if terminated or truncated:
             return states, bool(terminated and reward > 0)
 
@@ -121,14 +130,16 @@ def collect_demonstrations(
     seed: int,
     full_obs: bool = False,
     max_episodes: int | None = None,
+    record_full_grid: bool = False,
 ) -> TensorDict:
-    """The first ``count`` successful episodes on the demonstration layouts of ``seed``."""
+    """The first ``count`` successful episodes on the demonstration layouts of ``seed``
+    (states as the env shows them, or with ``record_full_grid`` as full grids)."""
     max_episodes = max_episodes or 10 * count
     env = make_env(env_name, full_obs=full_obs)
     kept: list[list[np.ndarray]] = []
     try:
         for layout_seed in demo_layout_seeds(seed, max_episodes):
-            states, success = play_episode(env, layout_seed, demonstrator)
+            states, success = play_episode(env, layout_seed, demonstrator, record_full_grid)
             if success:
                 kept.append(states)
                 if len(kept) == count:
@@ -162,8 +173,19 @@ def load_or_collect(path: Path, collect: Callable[[], TensorDict]) -> TensorDict
 
 
 def demonstrations_path(
-    directory: Path, env_name: str, demonstrator: str, mode: str, count: int, seed: int
+    directory: Path,
+    env_name: str,
+    demonstrator: str,
+    mode: str,
+    count: int,
+    seed: int,
+    states: str = "view",
 ) -> Path:
-    """``demos-<env>-<teacher-greedy|teacher-sample|oracle>-n<count>-seed<seed>.pt``."""
+    """``demos-<env>-<teacher-greedy|teacher-sample|oracle>-n<count>-seed<seed>[-<states>].pt``.
+
+    ``states`` names what the stored observations are (``view``: the env's own, ``full``: the
+    full grid recorded beside a 7x7 view), so datasets of different shapes never share a file.
+    """
     source = f"teacher-{mode}" if demonstrator == "teacher" else demonstrator
-    return Path(directory) / f"demos-{env_name}-{source}-n{count}-seed{seed}.pt"
+    suffix = "" if states == "view" else f"-{states}"
+    return Path(directory) / f"demos-{env_name}-{source}-n{count}-seed{seed}{suffix}.pt"

@@ -55,6 +55,12 @@ class TrainingHook:
         """Return the module the collector acts with (a roll-in guide wraps the learner)."""
         return policy
 
+    def env_observations(self) -> tuple[str, ...]:
+        """Extra observation keys the training env must emit beside ``observation`` (e.g.
+        ``"full_grid"``: a learned reward that sees the whole grid while the policy keeps its
+        view)."""
+        return ()
+
     def env_transforms(self) -> list[Transform]:
         """Transforms appended to the training env (e.g. a roll-in that replaces actions)."""
         return []

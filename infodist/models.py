@@ -46,10 +46,10 @@ class ConvEncoder(nn.Module):
     summation order (``tests/test_models.py``).
     """
 
-    def __init__(self, obs_shape: tuple[int, int, int]) -> None:
+    def __init__(self, obs_shape: tuple[int, int, int], in_channels: int = 3) -> None:
         super().__init__()
         self.net = nn.Sequential(
-            nn.Conv2d(3, 16, 2),
+            nn.Conv2d(in_channels, 16, 2),
             nn.ReLU(),
             nn.MaxPool2d(2),
             nn.Conv2d(16, 32, 2),
@@ -59,10 +59,11 @@ class ConvEncoder(nn.Module):
             nn.Flatten(),
         )
         with torch.no_grad():
-            self.out_dim = self.net(torch.zeros(1, 3, obs_shape[0], obs_shape[1])).shape[-1]
+            probe = torch.zeros(1, in_channels, obs_shape[0], obs_shape[1])
+            self.out_dim = self.net(probe).shape[-1]
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        # [..., H, W, C] uint8; cell values stay unnormalised (torch-ac).
+        # [..., H, W, C] uint8 (or float features); cell values stay unnormalised (torch-ac).
         batch = obs.shape[:-3]
         x = obs.reshape(-1, *obs.shape[-3:])
         conv1, conv2, conv3 = self.net[0], self.net[3], self.net[5]

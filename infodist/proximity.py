@@ -15,6 +15,101 @@ from torch.nn import functional as F
 
 from infodist.models import HIDDEN, ConvEncoder
 
+#: How a member turns an observation into the encoder's input (``method.proximity_input``):
+#: ``raw`` cell values as the policy sees them (goal_prox, torch-ac); ``onehot`` object, colour
+#: and state as one-hot channels; ``agent_onehot`` (full grid only) the one-hot grid re-centred
+#: on the agent and rotated to its heading, so "where is the door from here" is a position in
+#: the map rather than a computation over the agent's coordinates and direction.
+INPUTS = ("raw", "onehot", "agent_onehot")
+NUM_OBJECTS, NUM_COLORS, NUM_STATES = 11, 6, 4  # minigrid's encoding; state: door 0-2, dir 0-3
+AGENT = 10
+
+
+def onehot_cells(obs: torch.Tensor) -> torch.Tensor:
+    """[..., H, W, 3] integer cells -> [..., H, W, 21] float one-hot (object, colour, state)."""
+    obs = obs.long()
+    return torch.cat(
+        [
+            F.one_hot(obs[..., 0].clamp(0, NUM_OBJECTS - 1), NUM_OBJECTS),
+            F.one_hot(obs[..., 1].clamp(0, NUM_COLORS - 1), NUM_COLORS),
+            F.one_hot(obs[..., 2].clamp(0, NUM_STATES - 1), NUM_STATES),
+        ],
+        dim=-1,
+    ).float()
+
+
+def agent_frame_offsets(width: int, height: int) -> tuple[torch.Tensor, int]:
+    """Per heading, flat offsets from the agent's cell (in a grid padded by ``pad``) to each
+    cell of a ``(2 * pad + 1)``-square canvas whose centre is the agent, heading up (the
+    egocentric view's convention: row ``j`` is ``pad - j`` cells ahead, column ``i`` is
+    ``i - pad`` cells to the right)."""
+    pad = max(width, height) - 1
+    size = 2 * pad + 1
+    stride = height + 2 * pad
+    i, j = torch.meshgrid(torch.arange(size), torch.arange(size), indexing="ij")
+    ahead, right = pad - j, i - pad
+    offsets = []
+    for fx, fy in ((1, 0), (0, 1), (-1, 0), (0, -1)):  # minigrid's DIR_TO_VEC
+        rx, ry = -fy, fx
+        offsets.append(((fx * ahead + rx * right) * stride + (fy * ahead + ry * right)).ravel())
+    return torch.stack(offsets), pad
+
+
+class AgentFrame(nn.Module):
+    """Full-grid observations [N, W, H, 3] -> the agent-centred, heading-up one-hot canvas."""
+
+    def __init__(self, width: int, height: int) -> None:
+        super().__init__()
+        offsets, pad = agent_frame_offsets(width, height)
+        self.register_buffer("offsets", offsets, persistent=False)
+        self.pad, self.size = pad, 2 * pad + 1
+        self.width, self.height = width, height
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        n = obs.shape[0]
+        flat_agent = (obs[..., 0] == AGENT).reshape(n, -1).float().argmax(-1)
+        ax, ay = flat_agent // self.height, flat_agent % self.height
+        heading = obs.reshape(n, -1, 3)[torch.arange(n), flat_agent, 2].long().clamp(0, 3)
+        cells = onehot_cells(obs)
+        padded = F.pad(cells, (0, 0, self.pad, self.pad, self.pad, self.pad))
+        padded = padded.reshape(n, -1, cells.shape[-1])
+        stride = self.height + 2 * self.pad
+        base = (ax + self.pad) * stride + (ay + self.pad)
+        index = base[:, None] + self.offsets[heading]
+        canvas = padded.gather(1, index[..., None].expand(-1, -1, cells.shape[-1]))
+        return canvas.reshape(n, self.size, self.size, cells.shape[-1])
+
+
+class ProximityInput(nn.Module):
+    """The encoder input of one member: see :data:`INPUTS`."""
+
+    def __init__(self, obs_shape: tuple[int, int, int], kind: str = "raw") -> None:
+        super().__init__()
+        if kind not in INPUTS:
+            raise ValueError(f"proximity input must be one of {', '.join(INPUTS)}, got {kind!r}")
+        if kind == "agent_onehot" and obs_shape[0] < 8:
+            raise ValueError(
+                "proximity input 'agent_onehot' needs the full grid (env.full_obs=true or "
+                f"method.proximity_obs=full), got observations of shape {tuple(obs_shape)}"
+            )
+        self.kind = kind
+        self.frame = AgentFrame(obs_shape[0], obs_shape[1]) if kind == "agent_onehot" else None
+        if kind == "raw":
+            self.shape = tuple(obs_shape)
+        elif kind == "onehot":
+            self.shape = (obs_shape[0], obs_shape[1], NUM_OBJECTS + NUM_COLORS + NUM_STATES)
+        else:
+            size = self.frame.size
+            self.shape = (size, size, NUM_OBJECTS + NUM_COLORS + NUM_STATES)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        if self.kind == "raw":
+            return obs
+        batch = obs.shape[:-3]
+        flat = obs.reshape(-1, *obs.shape[-3:])
+        out = onehot_cells(flat) if self.frame is None else self.frame(flat)
+        return out.reshape(*batch, *out.shape[1:])
+
 
 def proximity_targets(length: int, delta: float) -> torch.Tensor:
     r"""Regression targets of the ``length`` states ``s_0 .. s_{T-1}`` of a successful trajectory.
@@ -42,34 +137,58 @@ def failure_targets(length: int) -> torch.Tensor:
     return torch.zeros(length)
 
 
-class ProximityNet(nn.Module):
-    """One ensemble member: the policy's conv encoder and a two-hidden-layer tanh head."""
+#: Head shapes (``method.proximity_head``): ``paper`` is Linear-64-Tanh, Linear-64-Tanh,
+#: Linear-1 (REFERENCE.md's goal_prox ensemble); ``goal_prox`` adds goal_prox's
+#: Linear-64-ReLU in front (its prox net, conv then Linear-64-ReLU then the two tanh layers).
+HEADS = ("paper", "goal_prox")
 
-    def __init__(self, obs_shape: tuple[int, int, int], hidden: int = HIDDEN) -> None:
+
+class ProximityNet(nn.Module):
+    """One ensemble member: an input encoding, the policy's conv encoder and a tanh MLP head."""
+
+    def __init__(
+        self,
+        obs_shape: tuple[int, int, int],
+        hidden: int = HIDDEN,
+        input_kind: str = "raw",
+        head: str = "paper",
+    ) -> None:
         super().__init__()
-        self.encoder = ConvEncoder(obs_shape)
-        self.head = nn.Sequential(
-            nn.Linear(self.encoder.out_dim, hidden),
-            nn.Tanh(),
-            nn.Linear(hidden, hidden),
-            nn.Tanh(),
-            nn.Linear(hidden, 1),
-        )
+        if head not in HEADS:
+            raise ValueError(f"proximity head must be one of {', '.join(HEADS)}, got {head!r}")
+        self.input = ProximityInput(obs_shape, input_kind)
+        self.encoder = ConvEncoder(self.input.shape, in_channels=self.input.shape[-1])
+        layers: list[nn.Module] = []
+        width = self.encoder.out_dim
+        if head == "goal_prox":
+            layers += [nn.Linear(width, hidden), nn.ReLU()]
+            width = hidden
+        layers += [nn.Linear(width, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh()]
+        self.head = nn.Sequential(*layers, nn.Linear(hidden, 1))
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """[..., H, W, C] uint8 observations -> [...] raw (unclipped) proximities."""
-        return self.head(self.encoder(obs)).squeeze(-1)
+        return self.head(self.encoder(self.input(obs))).squeeze(-1)
 
 
 class ProximityEnsemble(nn.Module):
     """K independently initialised ``ProximityNet``; ``f`` = clipped mean, ``U`` = std."""
 
-    def __init__(self, obs_shape: tuple[int, int, int], size: int = 5) -> None:
+    def __init__(
+        self,
+        obs_shape: tuple[int, int, int],
+        size: int = 5,
+        input_kind: str = "raw",
+        head: str = "paper",
+        hidden: int = HIDDEN,
+    ) -> None:
         super().__init__()
         if size < 1:
             raise ValueError(f"an ensemble needs at least one member, got size={size}")
         self.obs_shape = tuple(obs_shape)
-        self.members = nn.ModuleList(ProximityNet(self.obs_shape) for _ in range(size))
+        self.members = nn.ModuleList(
+            ProximityNet(self.obs_shape, hidden, input_kind, head) for _ in range(size)
+        )
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """[..., H, W, C] -> [K, ...]: every member's raw prediction."""

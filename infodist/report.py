@@ -42,7 +42,16 @@ METRICS_NAME = "metrics.csv"
 REPORT_DIRNAME = "report"
 
 #: Fixed legend/colour order (colours C0, C1, ... of matplotlib's default cycle).
-METHOD_ORDER = ("infodist", "explore", "distill", "sparse", "capacity", "random", "dense")
+METHOD_ORDER = (
+    "infodist",
+    "infodist_control",
+    "explore",
+    "distill",
+    "sparse",
+    "capacity",
+    "random",
+    "dense",
+)
 #: The six M2 targets in the paper's order; others found are appended alphabetically.
 TARGET_ORDER = (
     "multiroom_n3",

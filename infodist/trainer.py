@@ -39,6 +39,7 @@ from infodist.policy import GreedyPolicy
 from infodist.ppo import make_gae, make_minibatch_buffer, ppo_update
 from infodist.rollout import FastRollout, PipelinedRollout
 from infodist.vector_env import (
+    FULL_GRID_KEY,
     NUM_ACTIONS,
     MiniGridVecEnv,
     make_gym_vector_env,
@@ -309,6 +310,7 @@ class Trainer:
             seed=self._env_seed(),
             track_visits=cfg.analysis.visitation,
             pipeline=cfg.pipeline,
+            full_grid=FULL_GRID_KEY in {k for h in self.method.hooks for k in h.env_observations()},
         )
         env_transforms = [t for hook in self.method.hooks for t in hook.env_transforms()]
         base_policy = self.model.get_policy_operator()

@@ -27,6 +27,9 @@ from infodist.envs import make_env
 
 #: Number of MiniGrid actions (left, right, forward, pickup, drop, toggle, done).
 NUM_ACTIONS = 7
+#: Observation key of the full 13x13 grid, kept beside a 7x7 ``observation`` when a hook asks
+#: (InfODist's proximity may see the whole grid while the policy keeps its view).
+FULL_GRID_KEY = "full_grid"
 
 
 def worker_seeds(seed: int, num_envs: int) -> list[int]:
@@ -97,11 +100,13 @@ class MiniGridVecEnv(EnvBase):
         seed: int = 0,
         track_visits: bool = False,
         pipeline: bool = False,
+        full_grid: bool = False,
     ) -> None:
         super().__init__(batch_size=torch.Size([num_envs]), device="cpu")
         self.env_name = env_name
         self.num_envs = num_envs
         self.track_visits = track_visits
+        self.full_grid = full_grid
         self._vec = make_gym_vector_env(
             env_name, num_envs, num_workers, full_obs, track_visits, pipeline
         )
@@ -120,6 +125,19 @@ class MiniGridVecEnv(EnvBase):
         )
         if track_visits:
             self.observation_spec[VISITS_KEY] = Unbounded(shape=n + (1,), dtype=torch.int64)
+        if full_grid:
+            if not isinstance(self._vec, SyncVectorEnv):
+                from infodist.errors import ConfigError
+
+                raise ConfigError(
+                    "a full-grid observation beside the policy's view (method.proximity_obs="
+                    "full) needs the in-process vector env: set num_workers=1 pipeline=false"
+                )
+            u = self._vec.envs[0].unwrapped
+            grid_shape = (u.width, u.height, 3)
+            self.observation_spec[FULL_GRID_KEY] = Bounded(
+                0, 255, shape=n + grid_shape, dtype=torch.uint8
+            )
         self.action_spec = Categorical(NUM_ACTIONS, shape=n, dtype=torch.int64)
         self.reward_spec = Unbounded(shape=n + (1,), dtype=torch.float32)
         flag = Categorical(2, shape=n + (1,), dtype=torch.bool)
@@ -195,7 +213,8 @@ class MiniGridVecEnv(EnvBase):
     def observation_keys(self) -> tuple[str, ...]:
         """The per-state arrays (``observation`` and the running episode statistics)."""
         keys = ("observation", "success", "episode_return", "episode_length")
-        return (*keys, VISITS_KEY) if self.track_visits else keys
+        keys = (*keys, VISITS_KEY) if self.track_visits else keys
+        return (*keys, FULL_GRID_KEY) if self.full_grid else keys
 
     def _step_outputs(
         self,
@@ -234,6 +253,10 @@ class MiniGridVecEnv(EnvBase):
         }
         if self.track_visits:
             arrays[VISITS_KEY] = self._visits[part, None].copy()
+        if self.full_grid:
+            # The envs are in the state ``obs`` shows (post-step, or just reset).
+            envs = self._vec.envs[part]
+            arrays[FULL_GRID_KEY] = np.stack([env.unwrapped.full_image() for env in envs])
         return arrays
 
     def close(self, *, raise_if_closed: bool = True) -> None:

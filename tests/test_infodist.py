@@ -152,6 +152,13 @@ def test_end_to_end_then_resume_continues_the_proximity_state(tmp_path, teacher)
         "proximity/pretrain_loss",
     ):
         assert any(row.get(key) for row in rows), key
+    # the reward quality against exact distances, before the first update
+    quality = [
+        float(row["analysis/reward_sign_agreement"])
+        for row in rows
+        if row.get("analysis/reward_sign_agreement")
+    ]
+    assert quality and all(0.0 <= q <= 1.0 for q in quality)
     assert list(teacher.parent.glob("demos-multiroom_n1-teacher-sample-n2-seed0.pt"))
 
     saved = load_checkpoint(run_dir / CHECKPOINT_NAME)["hooks"][0]
@@ -180,3 +187,45 @@ def test_hook_state_dict_round_trip(tmp_path, teacher):
         copy.optimizer.state_dict()["state"].keys() == source.optimizer.state_dict()["state"].keys()
     )
     assert torch.equal(copy.normalizer.return_stats.var, source.normalizer.return_stats.var)
+
+
+def test_full_grid_proximity_beside_a_view_policy(tmp_path, teacher):
+    """method.proximity_obs=full: the ensemble, its buffers and its demos hold 13x13 grids
+    while the policy keeps its 7x7 view; the rewards are computed from the full grid."""
+    overrides = (
+        f"method.teacher={teacher}",
+        *SMALL,
+        "method.min_failures=16",
+        "method.proximity_obs=full",
+        "method.proximity_input=onehot",
+        "method.ensemble_size=2",
+    )
+    trainer = Trainer(infodist_cfg(tmp_path / "run", *overrides))
+    trainer.train()
+    hook = trainer.method.hooks[0]
+    assert trainer.obs_shape == (7, 7, 3)
+    assert hook.ensemble.obs_shape == (13, 13, 3)
+    assert hook.demos.get("observation").shape[1:] == (13, 13, 3)
+    assert len(hook.failure_buffer) > 0 and hook.failure_buffer.obs.shape[1:] == (13, 13, 3)
+    assert list(teacher.parent.glob("demos-multiroom_n1-teacher-sample-n2-seed0-full.pt"))
+    rows = read_metrics(tmp_path / "run")
+    assert any(row.get("analysis/reward_spearman") for row in rows)
+
+
+def test_constant_f_control_never_trains_the_ensemble(tmp_path, teacher):
+    cfg = compose(
+        [
+            *TINY,
+            f"run_dir={tmp_path}",
+            "method=infodist_control",
+            f"method.teacher={teacher}",
+            *SMALL,
+        ]
+    )
+    trainer = Trainer(cfg)
+    hook = trainer.method.hooks[0]
+    before = {k: v.clone() for k, v in hook.ensemble.state_dict().items()}
+    trainer.train()
+    assert cfg.method.name == "infodist_control"
+    for key, value in hook.ensemble.state_dict().items():
+        assert torch.equal(value, before[key]), key

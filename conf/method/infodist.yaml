@@ -28,6 +28,13 @@ proximity_batch_size: 128 # minibatch (of each kind) for both pre-training and o
 buffer_size: 10000        # student success / failure states kept (FIFO, each)
 agent_success_fraction: 0.5  # share of the success samples from the student (rest: demos)
 min_failures: 128         # online updates start once the failure buffer holds this many states
+proximity_obs: policy     # policy (what the student sees) | full (13x13 grid beside a 7x7 policy)
+proximity_input: raw      # raw | onehot | agent_onehot (full grid re-centred on the agent)
+proximity_head: paper     # paper (Linear-64-Tanh x2) | goal_prox (Linear-64-ReLU in front)
+
+# -- reward quality (infodist.analysis.reward_probe): analysis/reward_* in metrics.csv ------------
+quality_layouts: 20       # fresh layouts scored exactly against the oracle's distances; 0 = off
+quality_episodes: 4       # sampled student episodes per layout for the visited_* metrics
 
 # Divide the reward by a running std of discounted returns (goal_prox's pf_reward_norm: true).
 # Default false here: on M1 the raw reward already has the sparse task's scale (an episode sums
@@ -60,6 +67,12 @@ hooks:
     agent_success_fraction: ${method.agent_success_fraction}
     min_failures: ${method.min_failures}
     reward_norm: ${method.reward_norm}
+    proximity_obs: ${method.proximity_obs}
+    proximity_input: ${method.proximity_input}
+    proximity_head: ${method.proximity_head}
+    quality_layouts: ${method.quality_layouts}
+    quality_episodes: ${method.quality_episodes}
+    quality_every_frames: ${eval.every_frames}
 batch_transforms: []
 loss:
   _target_: infodist.ppo.make_ppo_loss

@@ -33,6 +33,7 @@ from infodist.envs import make_env
 from infodist.episodes import EpisodeSplitter
 from infodist.errors import ConfigError
 from infodist.hooks import TrainContext, TrainingHook
+from infodist.models import OBS_KEY
 from infodist.proximity import (
     ProximityEnsemble,
     ensemble_mse,
@@ -42,6 +43,7 @@ from infodist.proximity import (
     proximity_targets,
 )
 from infodist.state_buffer import StateBuffer
+from infodist.vector_env import FULL_GRID_KEY
 from transforms.proximity import (
     ENV_REWARD_KEY,
     PROXIMITY_KEY,
@@ -50,6 +52,11 @@ from transforms.proximity import (
     UncertaintyPenalty,
 )
 from transforms.return_normalization import ReturnNormalization
+
+#: What the proximity ensemble observes (``method.proximity_obs``): the policy's own observation,
+#: or the full grid while the policy keeps its 7x7 view (like an asymmetric critic: the reward
+#: model is used only in training).
+PROXIMITY_OBS = ("policy", "full")
 
 #: Offsets of the hook's private seeds from ``cfg.seed`` (the student's streams stay untouched).
 ENSEMBLE_SEED, PRETRAIN_SEED = 1_000_003, 2_000_003
@@ -90,6 +97,12 @@ class InfODistHook(TrainingHook):
         min_failures: int = 128,
         reward_norm: bool = False,
         gamma: float = 0.99,
+        proximity_obs: str = "policy",
+        proximity_input: str = "raw",
+        proximity_head: str = "paper",
+        quality_layouts: int = 0,
+        quality_episodes: int = 4,
+        quality_every_frames: int = 20_480,
     ) -> None:
         if demonstrator not in DEMONSTRATORS:
             raise ConfigError(
@@ -100,6 +113,11 @@ class InfODistHook(TrainingHook):
             raise ConfigError(
                 f"invalid value method.agent_success_fraction={agent_success_fraction!r}: "
                 "must be in [0, 1]"
+            )
+        if proximity_obs not in PROXIMITY_OBS:
+            raise ConfigError(
+                f"invalid value method.proximity_obs={proximity_obs!r}: must be one of "
+                f"{', '.join(PROXIMITY_OBS)}"
             )
         proximity_targets(1, delta)  # validates delta
         self.env_name, self.full_obs, self.seed = env_name, full_obs, int(seed)
@@ -114,30 +132,49 @@ class InfODistHook(TrainingHook):
         self.agent_success_fraction = float(agent_success_fraction)
         self.min_failures = int(min_failures)
 
-        obs_shape = observation_shape(env_name, full_obs)
+        # The proximity sees the policy's observation, or the full grid beside a 7x7 view.
+        self.full_grid = full_obs or proximity_obs == "full"
+        self.obs_key = FULL_GRID_KEY if self.full_grid and not full_obs else OBS_KEY
+        obs_shape = observation_shape(env_name, self.full_grid)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(self.seed + ENSEMBLE_SEED)
-            self.ensemble = ProximityEnsemble(obs_shape, ensemble_size)
+            try:
+                self.ensemble = ProximityEnsemble(
+                    obs_shape, ensemble_size, proximity_input, proximity_head
+                )
+            except ValueError as exc:
+                raise ConfigError(f"invalid proximity network: {exc}") from None
         self.optimizer = make_proximity_optimizer(self.ensemble, proximity_lr)
         self.success_buffer = StateBuffer(buffer_size, obs_shape)
         self.failure_buffer = StateBuffer(buffer_size, obs_shape)
-        self.splitter = EpisodeSplitter()
+        self.splitter = EpisodeSplitter(self.obs_key)
         self.normalizer = ReturnNormalization(gamma) if reward_norm else None
         self.demos: TensorDict | None = None
         self.demo_targets: torch.Tensor | None = None
         self.pretrain_loss: float | None = None
         self._restored = False
+        # Reward quality on fixed fresh layouts (infodist.analysis.reward_probe), every
+        # ``quality_every_frames`` and before the first update; 0 layouts turns it off.
+        self.quality_layouts, self.quality_episodes = int(quality_layouts), int(quality_episodes)
+        self.quality_every_frames = int(quality_every_frames)
+        self.next_quality_frames = 0
+        self._probe = None
 
     # -- TrainingHook ---------------------------------------------------------------------
     def batch_transforms(self) -> list[Transform]:
         """Progress reward, then uncertainty penalty, then (optionally) return normalisation."""
         transforms: list[Transform] = [
-            ProximityReward(self.ensemble, goal_proximity=self.goal_proximity),
-            UncertaintyPenalty(self.ensemble, lam=self.lam),
+            ProximityReward(
+                self.ensemble, goal_proximity=self.goal_proximity, observation_key=self.obs_key
+            ),
+            UncertaintyPenalty(self.ensemble, lam=self.lam, observation_key=self.obs_key),
         ]
         if self.normalizer is not None:
             transforms.append(self.normalizer)
         return transforms
+
+    def env_observations(self) -> tuple[str, ...]:
+        return (FULL_GRID_KEY,) if self.obs_key == FULL_GRID_KEY else ()
 
     def setup(self, ctx: TrainContext) -> None:
         """Teacher -> demonstrations -> pre-trained ensemble (skipped when resumed).
@@ -170,9 +207,14 @@ class InfODistHook(TrainingHook):
         return metrics
 
     def before_update(self, batch: TensorDictBase, ctx: TrainContext) -> dict[str, float]:
-        """The informative reward the PPO update is about to train on."""
+        """The informative reward the PPO update is about to train on (and, every
+        ``quality_every_frames``, how informative it is: ``analysis/reward_*``)."""
         nxt = batch.get("next")
         metrics = {"infodist/reward": float(nxt.get("reward").mean())}
+        if self.quality_layouts and ctx.frames >= self.next_quality_frames:
+            every = self.quality_every_frames
+            self.next_quality_frames = (ctx.frames // every + 1) * every if every else 1 << 62
+            metrics.update(self.reward_quality(ctx))
         for key, name in (
             (ENV_REWARD_KEY, "env_reward"),
             (PROXIMITY_KEY, "proximity"),
@@ -183,8 +225,25 @@ class InfODistHook(TrainingHook):
                 metrics[f"infodist/{name}"] = float(value.mean())
         return metrics
 
+    def reward_quality(self, ctx: TrainContext) -> dict[str, float]:
+        """The probe's logged metrics for the current ensemble and student policy."""
+        from infodist.analysis.reward_probe import LOGGED, RewardQualityProbe
+
+        if self._probe is None:
+            self._probe = RewardQualityProbe(
+                self.env_name,
+                self.quality_layouts,
+                self.seed,
+                proximity_full_grid=self.full_grid,
+                policy_full_grid=self.full_obs,
+                episodes=self.quality_episodes,
+            )
+        result = self._probe.measure(self.ensemble, self.lam, self.goal_proximity, ctx.model)
+        return {f"analysis/reward_{key}": result[key] for key in LOGGED if key in result}
+
     def state_dict(self) -> dict[str, Any]:
         return {
+            "next_quality_frames": self.next_quality_frames,
             "ensemble": self.ensemble.state_dict(),
             "optimizer": self.optimizer.state_dict(),
             "success_buffer": self.success_buffer.state_dict(),
@@ -193,6 +252,7 @@ class InfODistHook(TrainingHook):
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.next_quality_frames = int(state.get("next_quality_frames", 0))
         self.ensemble.load_state_dict(state["ensemble"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.success_buffer.load_state_dict(state["success_buffer"])
@@ -225,6 +285,7 @@ class InfODistHook(TrainingHook):
             self.demo_actions,
             self.demo_count,
             self.seed,
+            states="full" if self.full_grid else "view",
         )
         return load_or_collect(
             path,
@@ -235,6 +296,7 @@ class InfODistHook(TrainingHook):
                 self.seed,
                 self.full_obs,
                 self.demo_max_episodes,
+                record_full_grid=self.full_grid and not self.full_obs,
             ),
         )
 

@@ -1,0 +1,88 @@
+"""Markdown tables of results/infodist_reward from its JSON lines and the runs' summaries.
+
+python scripts/infodist_reward_table.py > results/infodist_reward/tables.md
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = ROOT / "results" / "infodist_reward"
+RUNS = ROOT / "runs" / "infodist_reward"
+
+
+def ceiling_table() -> list[str]:
+    lines = [
+        "| proximity obs | input | train layouts (states) | train MSE | sign | spearman | "
+        "argmax-optimal | sign: first room / doorway / later rooms | train s |",
+        "|---|---|---:|---:|---:|---:|---:|---|---:|",
+    ]
+    for line in (RESULTS / "ceiling.jsonl").read_text().splitlines():
+        d = json.loads(line)
+        lines.append(
+            f"| {d['obs']} | {d['input']} | {d['train_layouts']} ({d['train_states']:,}) | "
+            f"{d['train_mse']:.4f} | {d['sign_agreement']:.3f} | {d['spearman']:.3f} | "
+            f"{d['argmax_optimal']:.3f} | {d['sign_agreement_first_room']:.2f} / "
+            f"{d['sign_agreement_doorway']:.2f} / {d['sign_agreement_later_rooms']:.2f} | "
+            f"{d['train_s']:.0f} |"
+        )
+    return lines
+
+
+def summary(variant: str, seed: int) -> dict:
+    path = RUNS / variant / f"seed{seed}" / "summary.json"
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def curve(variant: str, seed: int) -> list[dict]:
+    path = RUNS / variant / f"seed{seed}" / "metrics.csv"
+    if not path.exists():
+        return []
+    with open(path) as handle:
+        return [r for r in csv.DictReader(handle) if r.get("analysis/reward_sign_agreement")]
+
+
+def quality_table() -> list[str]:
+    lines = [
+        "| variant | seed | sign (f only) | spearman | argmax-optimal | visited sign | "
+        "chance sign | sign at 20k / 100k / 200k frames | final greedy success | "
+        "frames to 0.9 | frames/s |",
+        "|---|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|",
+    ]
+    path = RESULTS / "quality.jsonl"
+    rows = [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
+    for d in sorted(rows, key=lambda d: (d["variant"], d["train_seed"])):
+        s = summary(d["variant"], d["train_seed"])
+        points = {
+            int(r["frames"]): float(r["analysis/reward_sign_agreement"])
+            for r in curve(d["variant"], d["train_seed"])
+        }
+
+        def at(frames: int, points: dict[int, float] = points) -> str:
+            if not points:
+                return "-"
+            nearest = min(points, key=lambda f: abs(f - frames))
+            return f"{points[nearest]:.2f}"
+
+        lines.append(
+            f"| {d['variant']} | {d['train_seed']} | {d['sign_agreement']:.3f} "
+            f"({d['f_sign_agreement']:.3f}) | {d['spearman']:.3f} | {d['argmax_optimal']:.3f} | "
+            f"{d['visited_sign_agreement']:.3f} | {d['chance_sign_agreement']:.3f} | "
+            f"{at(20480)} / {at(102400)} / {at(200000)} | {s.get('final_success', '-')} | "
+            f"{s.get('frames_to_threshold', '-')} | {round(s['fps']) if s.get('fps') else '-'} |"
+        )
+    return lines
+
+
+def main() -> None:
+    print("## Ceiling: one ProximityNet regressed on exact delta^d (test: 50 other layouts)\n")
+    print("\n".join(ceiling_table()))
+    print("\n## Learned rewards at the end of a 200k-frame M1 stage (50 fresh layouts)\n")
+    print("\n".join(quality_table()))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,115 @@
+"""The ceiling of a proximity network: regress it on *exact* targets and score it on other layouts.
+
+No learned proximity can beat the same network trained on the true ``delta ** d(s)`` of every
+reachable state of many layouts, so this bounds what InfODist's reward can reach with a given
+observation, input encoding, head and data size. Prints one JSON line.
+
+    python scripts/proximity_ceiling.py --obs view --input raw --train-layouts 100
+    python scripts/proximity_ceiling.py --obs full --input agent_onehot --train-layouts 1000
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+import torch
+
+from infodist.analysis.layouts import TRAIN_STREAM, state_graphs
+from infodist.analysis.reward_quality import GraphScores, exact_proximity, summarize
+from infodist.envs.multiroom import STEPS_PER_ROOM
+from infodist.envs.registry import SPECS
+from infodist.proximity import ProximityEnsemble, ensemble_mse
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", default="multiroom_n2")
+    parser.add_argument("--obs", choices=("view", "full"), default="view")
+    parser.add_argument("--input", default="raw")
+    parser.add_argument("--head", default="paper")
+    parser.add_argument("--hidden", type=int, default=64)
+    parser.add_argument("--members", type=int, default=1)
+    parser.add_argument("--train-layouts", type=int, default=100)
+    parser.add_argument("--test-layouts", type=int, default=50)
+    parser.add_argument("--steps", type=int, default=3000)
+    parser.add_argument("--batch", type=int, default=256)
+    parser.add_argument("--lr", type=float, default=1e-3)
+    parser.add_argument("--delta", type=float, default=0.95)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    torch.manual_seed(args.seed)
+    horizon = STEPS_PER_ROOM * SPECS[args.env].rooms
+    full = args.obs == "full"
+
+    start = time.perf_counter()
+    train = state_graphs(args.env, args.train_layouts, args.seed, TRAIN_STREAM)
+    test = state_graphs(args.env, args.test_layouts, args.seed)
+    keep = [~g.terminal | g.success for g in train]
+    obs = torch.as_tensor(
+        np.concatenate(
+            [(g.full_obs if full else g.obs)[k] for g, k in zip(train, keep, strict=True)]
+        )
+    )
+    targets = torch.as_tensor(
+        np.concatenate(
+            [exact_proximity(g, args.delta)[k] for g, k in zip(train, keep, strict=True)]
+        ),
+        dtype=torch.float32,
+    )
+    ensemble = ProximityEnsemble(
+        tuple(obs.shape[1:]), args.members, args.input, args.head, args.hidden
+    )
+    optimizer = torch.optim.Adam(ensemble.parameters(), lr=args.lr, foreach=True)
+    data_s = time.perf_counter() - start
+    start = time.perf_counter()
+    losses = []
+    for step in range(args.steps):
+        rows = torch.randint(len(obs), (args.batch,))
+        loss = ensemble_mse(ensemble, obs[rows], targets[rows])
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        if step >= args.steps - 100:
+            losses.append(loss.item())
+    train_s = time.perf_counter() - start
+
+    @torch.no_grad()
+    def scorer(batch: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        pred = ensemble(torch.as_tensor(batch))
+        return (
+            ProximityEnsemble.proximity_of(pred).numpy(),
+            ProximityEnsemble.uncertainty_of(pred).numpy(),
+        )
+
+    def score(graphs):
+        scored = []
+        for g in graphs:
+            f, u = scorer(g.full_obs if full else g.obs)
+            scored.append(GraphScores(g, f.astype(np.float64), u.astype(np.float64)))
+        return summarize(scored, 0.0, 1.0, horizon)
+
+    test_scores = score(test)
+    train_scores = score(train[: args.test_layouts])
+    print(
+        json.dumps(
+            {
+                **vars(args),
+                "train_states": len(obs),
+                "train_mse": float(np.mean(losses)),
+                "train_sign_agreement": train_scores["sign_agreement"],
+                "train_spearman": train_scores["spearman"],
+                **{k: round(v, 4) for k, v in test_scores.items()},
+                "data_s": round(data_s, 1),
+                "train_s": round(train_s, 1),
+            }
+        ),
+        flush=True,
+    )
+
+
+if __name__ == "__main__":
+    main()
