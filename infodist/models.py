@@ -66,13 +66,18 @@ class ConvEncoder(nn.Module):
         # [..., H, W, C] uint8 (or float features); cell values stay unnormalised (torch-ac).
         batch = obs.shape[:-3]
         x = obs.reshape(-1, *obs.shape[-3:])
-        conv1, conv2, conv3 = self.net[0], self.net[3], self.net[5]
+        conv1 = self.net[0]
         h = F.linear(patches_2x2(x).float(), conv2x2_weight(conv1), conv1.bias)
+        return self.after_conv1(h).reshape(*batch, self.out_dim)
+
+    def after_conv1(self, h: torch.Tensor) -> torch.Tensor:
+        """The rest of the encoder from the first convolution's [N, H-1, W-1, 16] output."""
+        conv2, conv3 = self.net[3], self.net[5]
         h = F.relu(F.max_pool2d(h.permute(0, 3, 1, 2), 2)).permute(0, 2, 3, 1)
         h = F.relu(F.linear(patches_2x2(h), conv2x2_weight(conv2), conv2.bias))
         h = F.relu(F.linear(patches_2x2(h), conv2x2_weight(conv3), conv3.bias))
         # Flatten in torch-ac's (channel, row, column) order.
-        return h.permute(0, 3, 1, 2).reshape(*batch, self.out_dim)
+        return h.permute(0, 3, 1, 2).reshape(len(h), self.out_dim)
 
     def reference_forward(self, obs: torch.Tensor) -> torch.Tensor:
         """The same function through ``nn.Conv2d`` (torch-ac's code path), for tests."""

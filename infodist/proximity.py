@@ -137,6 +137,9 @@ def failure_targets(length: int) -> torch.Tensor:
     return torch.zeros(length)
 
 
+#: Observations at least this wide (the full grid) run the ensemble as one stacked network.
+STACKED_MIN_SIZE = 8
+
 #: Head shapes (``method.proximity_head``): ``paper`` is Linear-64-Tanh, Linear-64-Tanh,
 #: Linear-1 (REFERENCE.md's goal_prox ensemble); ``goal_prox`` adds goal_prox's
 #: Linear-64-ReLU in front (its prox net, conv then Linear-64-ReLU then the two tanh layers).
@@ -168,6 +171,19 @@ class ProximityNet(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """[..., H, W, C] uint8 observations -> [...] raw (unclipped) proximities."""
+        x = self.input(obs)
+        if self.input.kind == "raw":
+            return self.head(self.encoder(x)).squeeze(-1)
+        # 21 one-hot channels: the first convolution is cheaper through oneDNN than as im2col
+        # (whose 84-wide patches are copies); the same function up to float summation order.
+        batch = x.shape[:-3]
+        conv1 = self.encoder.net[0]
+        h = F.conv2d(x.reshape(-1, *x.shape[-3:]).permute(0, 3, 1, 2), conv1.weight, conv1.bias)
+        embedding = self.encoder.after_conv1(h.permute(0, 2, 3, 1))
+        return self.head(embedding.reshape(*batch, self.encoder.out_dim)).squeeze(-1)
+
+    def reference_forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """Input encoding, then the encoder's im2col path throughout, for tests."""
         return self.head(self.encoder(self.input(obs))).squeeze(-1)
 
 
@@ -191,8 +207,45 @@ class ProximityEnsemble(nn.Module):
         )
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        """[..., H, W, C] -> [K, ...]: every member's raw prediction."""
+        """[..., H, W, C] -> [K, ...]: every member's raw prediction.
+
+        On the full grid the members run as one network (``stacked_forward``), 1.3-1.8x
+        faster there; on the 7x7 view the per-member loop is the faster one.
+        """
+        if self.obs_shape[0] >= STACKED_MIN_SIZE and len(self.members) > 1:
+            return self.stacked_forward(obs)
+        return self.looped_forward(obs)
+
+    def looped_forward(self, obs: torch.Tensor) -> torch.Tensor:
         return torch.stack([member(obs) for member in self.members])
+
+    def stacked_forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """All members at once, from weights concatenated out of the members' own parameters
+        (so state dicts, optimisers and gradients are the members'): the shared first
+        convolution as one wide convolution, the next two as grouped ones, the heads as
+        batched matrix products. The same function as ``looped_forward`` up to float
+        summation order (tests/test_reward_quality.py)."""
+        members, k = self.members, len(self.members)
+        first = members[0]
+        x = first.input(obs)
+        batch = x.shape[:-3]
+        x = x.reshape(-1, *x.shape[-3:]).permute(0, 3, 1, 2).float()
+        n = x.shape[0]
+        layers = [[m.encoder.net[i] for m in members] for i in (0, 3, 5)]
+        weights = [torch.cat([conv.weight for conv in layer]) for layer in layers]
+        biases = [torch.cat([conv.bias for conv in layer]) for layer in layers]
+        h = F.relu(F.max_pool2d(F.conv2d(x, weights[0], biases[0]), 2))
+        h = F.relu(F.conv2d(h, weights[1], biases[1], groups=k))
+        h = F.relu(F.conv2d(h, weights[2], biases[2], groups=k))
+        h = h.reshape(n, k, -1).transpose(0, 1)  # [K, N, features], torch-ac's flatten order
+        for i, layer in enumerate(first.head):
+            if isinstance(layer, nn.Linear):
+                weight = torch.stack([m.head[i].weight for m in members])
+                bias = torch.stack([m.head[i].bias for m in members])
+                h = torch.baddbmm(bias.unsqueeze(1), h, weight.transpose(1, 2))
+            else:
+                h = layer(h)
+        return h.squeeze(-1).reshape(k, *batch)
 
     @staticmethod
     def proximity_of(predictions: torch.Tensor) -> torch.Tensor:

@@ -16,14 +16,21 @@ RUNS = ROOT / "runs" / "infodist_reward"
 
 def ceiling_table() -> list[str]:
     lines = [
-        "| proximity obs | input | train layouts (states) | train MSE | sign | spearman | "
+        "| proximity obs | input | training data (states) | train MSE | sign | spearman | "
         "argmax-optimal | sign: first room / doorway / later rooms | train s |",
-        "|---|---|---:|---:|---:|---:|---:|---|---:|",
+        "|---|---|---|---:|---:|---:|---:|---|---:|",
     ]
     for line in (RESULTS / "ceiling.jsonl").read_text().splitlines():
         d = json.loads(line)
+        data = d.get("data", "exact")
+        if data == "exact":
+            source = f"exact, {d['train_layouts']} layouts"
+        else:
+            actions = d.get("demo_actions") or "greedy"
+            kind = "oracle" if data == "oracle_demos" else f"teacher ({actions})"
+            source = f"{d['demos']} {kind} demos"
         lines.append(
-            f"| {d['obs']} | {d['input']} | {d['train_layouts']} ({d['train_states']:,}) | "
+            f"| {d['obs']} | {d['input']} | {source} ({d['train_states']:,}) | "
             f"{d['train_mse']:.4f} | {d['sign_agreement']:.3f} | {d['spearman']:.3f} | "
             f"{d['argmax_optimal']:.3f} | {d['sign_agreement_first_room']:.2f} / "
             f"{d['sign_agreement_doorway']:.2f} / {d['sign_agreement_later_rooms']:.2f} | "

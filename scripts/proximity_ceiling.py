@@ -24,6 +24,23 @@ from infodist.envs.registry import SPECS
 from infodist.proximity import ProximityEnsemble, ensemble_mse
 
 
+def demo_data(args: argparse.Namespace, full: bool) -> tuple[torch.Tensor, torch.Tensor]:
+    """InfODist's expert data: successful episodes and their discounted targets."""
+    from infodist.demonstrations import (
+        OracleDemonstrator,
+        TeacherDemonstrator,
+        collect_demonstrations,
+        demonstration_targets,
+    )
+
+    if args.data == "oracle_demos":
+        source = OracleDemonstrator()
+    else:
+        source = TeacherDemonstrator(args.teacher, args.demo_actions, seed=args.seed)
+    demos = collect_demonstrations(source, args.env, args.demos, args.seed, record_full_grid=full)
+    return demos.get("observation"), demonstration_targets(demos, args.delta)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="multiroom_n2")
@@ -39,6 +56,16 @@ def main() -> None:
     parser.add_argument("--lr", type=float, default=1e-3)
     parser.add_argument("--delta", type=float, default=0.95)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--data",
+        choices=("exact", "oracle_demos", "teacher_demos"),
+        default="exact",
+        help="exact: delta^d of every reachable state of --train-layouts layouts; *_demos: "
+        "the discounted targets of --demos successful episodes (what InfODist pre-trains on)",
+    )
+    parser.add_argument("--demos", type=int, default=200)
+    parser.add_argument("--teacher", default=None, help="checkpoint.pt for --data teacher_demos")
+    parser.add_argument("--demo-actions", choices=("greedy", "sample"), default="greedy")
     args = parser.parse_args()
     torch.set_num_threads(1)
     torch.manual_seed(args.seed)
@@ -46,20 +73,21 @@ def main() -> None:
     full = args.obs == "full"
 
     start = time.perf_counter()
-    train = state_graphs(args.env, args.train_layouts, args.seed, TRAIN_STREAM)
+    train = state_graphs(
+        args.env,
+        args.train_layouts if args.data == "exact" else args.test_layouts,
+        args.seed,
+        TRAIN_STREAM,
+    )
     test = state_graphs(args.env, args.test_layouts, args.seed)
-    keep = [~g.terminal | g.success for g in train]
-    obs = torch.as_tensor(
-        np.concatenate(
-            [(g.full_obs if full else g.obs)[k] for g, k in zip(train, keep, strict=True)]
-        )
-    )
-    targets = torch.as_tensor(
-        np.concatenate(
-            [exact_proximity(g, args.delta)[k] for g, k in zip(train, keep, strict=True)]
-        ),
-        dtype=torch.float32,
-    )
+    if args.data == "exact":
+        keep = [~g.terminal | g.success for g in train]
+        views = [(g.full_obs if full else g.obs)[k] for g, k in zip(train, keep, strict=True)]
+        obs = torch.as_tensor(np.concatenate(views))
+        labels = [exact_proximity(g, args.delta)[k] for g, k in zip(train, keep, strict=True)]
+        targets = torch.as_tensor(np.concatenate(labels), dtype=torch.float32)
+    else:
+        obs, targets = demo_data(args, full)
     ensemble = ProximityEnsemble(
         tuple(obs.shape[1:]), args.members, args.input, args.head, args.hidden
     )

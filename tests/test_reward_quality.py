@@ -261,3 +261,36 @@ def test_probe_chance_line_is_near_chance(graphs):
     fresh = ProximityEnsemble((7, 7, 3), 3)
     result = probe.measure(fresh, 0.01, 1.0)
     assert 0.35 < result["sign_agreement"] < 0.65
+
+
+@pytest.mark.parametrize("kind", ["onehot", "agent_onehot"])
+def test_onehot_inputs_compute_the_im2col_reference(kind, graphs):
+    from infodist.proximity import ProximityNet
+
+    torch.manual_seed(0)
+    net = ProximityNet((13, 13, 3), input_kind=kind)
+    obs = torch.as_tensor(graphs[0].full_obs[:64])
+    fast, reference = net(obs), net.reference_forward(obs)
+    torch.testing.assert_close(fast, reference, rtol=1e-5, atol=1e-6)
+    fast.sum().backward()
+    grads = [p.grad.clone() for p in net.parameters()]
+    net.zero_grad()
+    reference.sum().backward()
+    for a, b in zip(grads, [p.grad for p in net.parameters()], strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5)
+
+
+@pytest.mark.parametrize("kind", ["raw", "onehot", "agent_onehot"])
+def test_stacked_ensemble_is_the_member_loop(kind, graphs):
+    torch.manual_seed(0)
+    ensemble = ProximityEnsemble((13, 13, 3), 3, kind, "goal_prox")
+    obs = torch.as_tensor(graphs[0].full_obs[:32])
+    stacked, looped = ensemble.stacked_forward(obs), ensemble.looped_forward(obs)
+    assert stacked.shape == looped.shape == (3, 32)
+    torch.testing.assert_close(stacked, looped, rtol=1e-5, atol=1e-6)
+    stacked.square().sum().backward()
+    grads = [p.grad.clone() for p in ensemble.parameters()]
+    ensemble.zero_grad()
+    looped.square().sum().backward()
+    for a, b in zip(grads, [p.grad for p in ensemble.parameters()], strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5)
