@@ -10,6 +10,9 @@ the curriculum's ``sources.json`` lists (they live in the shared stage cache).
 * ``visitation.png`` (Fig. 5a): off-path visits of a room-1 square during source training;
 * ``feature_rank.png`` (Fig. 5b): effective (and stable) rank of the value net's
   penultimate layer during source training;
+* ``reward_quality.png``: how informative InfODist's learned reward is during source training
+  (sign agreement, Spearman, argmax-optimal against exact distances, uniform and on the
+  student's own path; ``infodist.analysis.reward_quality``);
 * ``results.csv`` / ``results.md``: final success and normalised AUC per (method, target),
   and per method the IQM over all (target, seed) scores with a stratified-bootstrap 95% CI.
 
@@ -68,6 +71,12 @@ SUCCESS = "eval/success"
 VISITS = "analysis/offpath_visits_running"
 ERANK = "analysis/erank"
 SRANK = "analysis/srank"
+REWARD_QUALITY = (
+    ("analysis/reward_sign_agreement", "sign agreement"),
+    ("analysis/reward_spearman", "Spearman with -d"),
+    ("analysis/reward_argmax_optimal", "argmax optimal"),
+    ("analysis/reward_visited_sign_agreement", "sign agreement (visited)"),
+)
 
 N_RESAMPLES = 2000
 BOOTSTRAP_SEED = 0
@@ -78,6 +87,7 @@ OUTPUT_NAMES = (
     "transfer.png",
     "visitation.png",
     "feature_rank.png",
+    "reward_quality.png",
     "results.csv",
     "results.md",
 )
@@ -700,6 +710,7 @@ def make_report(
         figures = (
             ("visitation.png", [(VISITS, "off-path visits (running)")], "Fig. 5a"),
             ("feature_rank.png", [(ERANK, "effective rank"), (SRANK, "stable rank")], "Fig. 5b"),
+            ("reward_quality.png", list(REWARD_QUALITY), "learned reward"),
         )
         for name, panels, title in figures:
             if plot_source_metric(sources, panels, out / name, title):

@@ -62,6 +62,10 @@ def source_rows(seed: int, analysis: bool = True) -> list[dict]:
             if update % 2:  # the rank is measured on some updates only
                 row["analysis/erank"] = 20.0 + update + seed
                 row["analysis/srank"] = 10.0 + update + seed
+                row["analysis/reward_sign_agreement"] = 0.5 + 0.05 * update
+                row["analysis/reward_spearman"] = 0.1 * update
+                row["analysis/reward_argmax_optimal"] = 0.3 + 0.05 * update
+                row["analysis/reward_visited_sign_agreement"] = 0.6 + 0.05 * update
         rows.append(row)
     return rows
 
@@ -193,7 +197,7 @@ def test_report_files_and_numbers(multirun, tmp_path):
     assert report.main([str(multirun), "--out", str(out)]) == 0
     for name in report.OUTPUT_NAMES:
         assert (out / name).is_file(), name
-    for name in ("transfer.png", "visitation.png", "feature_rank.png"):
+    for name in ("transfer.png", "visitation.png", "feature_rank.png", "reward_quality.png"):
         assert_png(out / name)
 
     table = pd.read_csv(out / "results.csv")
