@@ -84,11 +84,56 @@ def quality_table() -> list[str]:
     return lines
 
 
+def plot_curves(path: Path) -> None:
+    """Sign agreement, Spearman and visited sign over frames: a colour per variant, a thin
+    line per seed (the hook's 20 fixed layouts, every 20,480 frames)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = (
+        ("analysis/reward_sign_agreement", "sign agreement (uniform)"),
+        ("analysis/reward_spearman", "Spearman f vs -d (uniform)"),
+        ("analysis/reward_visited_sign_agreement", "sign agreement (student's states)"),
+    )
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    variants = sorted(p.name for p in RUNS.iterdir() if p.is_dir()) if RUNS.exists() else []
+    colours = plt.get_cmap("tab10")
+    for v, variant in enumerate(variants):
+        for run in sorted((RUNS / variant).glob("seed*")):
+            rows = curve(variant, int(run.name[4:]))
+            if not rows:
+                continue
+            frames = [int(r["frames"]) for r in rows]
+            for ax, (column, _) in zip(axes, panels, strict=True):
+                values = [float(r[column]) if r.get(column) else float("nan") for r in rows]
+                label = (
+                    variant
+                    if run.name == "seed0"
+                    or not ax.get_legend_handles_labels()[1]
+                    or variant not in ax.get_legend_handles_labels()[1]
+                    else None
+                )
+                ax.plot(frames, values, color=colours(v % 10), lw=1.2, alpha=0.8, label=label)
+    for ax, (_, title) in zip(axes, panels, strict=True):
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel("frames")
+        ax.xaxis.set_major_formatter(lambda x, _: f"{x / 1000:.0f}k")
+        ax.grid(alpha=0.3)
+    axes[0].axhline(0.5, color="grey", ls=":", lw=1)
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main() -> None:
     print("## Ceiling: one ProximityNet regressed on exact delta^d (test: 50 other layouts)\n")
     print("\n".join(ceiling_table()))
     print("\n## Learned rewards at the end of a 200k-frame M1 stage (50 fresh layouts)\n")
     print("\n".join(quality_table()))
+    plot_curves(RESULTS / "quality_curves.png")
 
 
 if __name__ == "__main__":

@@ -229,3 +229,60 @@ def test_constant_f_control_never_trains_the_ensemble(tmp_path, teacher):
     assert cfg.method.name == "infodist_control"
     for key, value in hook.ensemble.state_dict().items():
         assert torch.equal(value, before[key]), key
+
+
+def _hook_with_synthetic_data(tmp_path, *overrides):
+    """A hook whose demos and buffers hold two kinds of 7x7 states: 'near' (all cells 8)
+    labelled as successes and 'far' (all cells 2) as failures."""
+    hook = instantiate(
+        infodist_cfg(tmp_path, "method.ensemble_size=2", "method.quality_layouts=0", *overrides)
+        .method.hooks[0]
+    )
+    near = torch.full((64, 7, 7, 3), 8, dtype=torch.uint8)
+    far = torch.full((64, 7, 7, 3), 2, dtype=torch.uint8)
+    hook.demos = TensorDict({"observation": near.clone()}, batch_size=[64])
+    hook.demo_targets = torch.full((64,), 0.9)
+    hook.success_buffer.add(near, torch.full((64,), 0.9))
+    hook.failure_buffer.add(far, torch.zeros(64))
+    return hook, near[:1], far[:1]
+
+
+def test_online_updates_raise_f_on_successes_and_lower_it_on_failures(tmp_path):
+    torch.manual_seed(0)
+    hook, near, far = _hook_with_synthetic_data(tmp_path, "method.proximity_samples=64")
+    before_near, before_far = hook.ensemble.proximity(near), hook.ensemble.proximity(far)
+    for _ in range(60):
+        metrics = hook.update_proximity()
+    after_near, after_far = hook.ensemble.proximity(near), hook.ensemble.proximity(far)
+    assert after_near > before_near + 0.2 and after_near > 0.7
+    assert after_far < 0.1 and after_far <= before_far + 1e-6
+    assert metrics["proximity/f_success"] > metrics["proximity/f_failure"]
+
+
+def test_success_samples_mix_student_and_demos_by_the_configured_fraction(tmp_path):
+    hook, _, _ = _hook_with_synthetic_data(tmp_path, "method.agent_success_fraction=0.25")
+    hook.success_buffer.targets[:] = 0.5  # student successes are told apart by their target
+    _, targets = hook.sample_success(40)
+    assert int((targets == 0.5).sum()) == 10 and int((targets == 0.9).sum()) == 30
+    hook, _, _ = _hook_with_synthetic_data(tmp_path, "method.agent_success_fraction=1")
+    hook.success_buffer = type(hook.success_buffer)(10, (7, 7, 3))  # an empty student buffer
+    _, targets = hook.sample_success(8)
+    assert len(targets) == 8 and torch.equal(targets, torch.full((8,), 0.9))  # demos fill in
+
+
+def test_pretraining_fits_the_demonstrations(tmp_path):
+    torch.manual_seed(0)
+    hook, near, _ = _hook_with_synthetic_data(tmp_path, "method.pretrain_epochs=1")
+    first = hook.pretrain()
+    hook.pretrain_epochs = 30
+    last = hook.pretrain()
+    assert last < first / 10 and abs(float(hook.ensemble.proximity(near)) - 0.9) < 0.1
+
+
+def test_configured_goal_rule_and_penalty_reach_the_transforms(tmp_path):
+    cfg = infodist_cfg(tmp_path, "method.goal_proximity=0.7", "method.lam=0.3")
+    reward, penalty = make_method(cfg).batch_transforms[:2]
+    assert reward.goal_proximity == 0.7 and penalty.lam == 0.3
+    cfg = infodist_cfg(tmp_path, "method.goal_proximity=null", "method.lam=0")
+    reward, penalty = make_method(cfg).batch_transforms[:2]
+    assert reward.goal_proximity is None and penalty.lam == 0.0
