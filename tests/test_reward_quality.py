@@ -34,38 +34,41 @@ def graphs():
     return state_graphs("multiroom_n2", 6, seed=3)
 
 
-def test_graph_matches_the_simulator_along_the_oracle_plan_and_random_walks():
-    for name in ("multiroom_n2", "multiroom_lava"):
-        env = make_env(name)
-        rng = np.random.default_rng(0)
-        for layout in range(3):
-            obs, _ = env.reset(seed=layout)
-            plan = shortest_actions(env)
-            g = build_state_graph(env)
-            assert g.dist[0] == len(plan)
-            assert np.array_equal(g.obs[0], obs)
-            i = 0
-            for step, action in enumerate(plan):
-                obs, reward, terminated, _, _ = env.step(action)
-                i = g.next_state[i, action]
-                assert g.dist[i] == len(plan) - step - 1
-                assert np.array_equal(g.obs[i], obs)
-                assert np.array_equal(g.full_obs[i], env.unwrapped.full_image())
-            assert terminated and reward > 0 and g.success[i] and g.terminal[i]
-            env.reset(seed=layout)
-            i = 0
-            for _ in range(60):
-                action = int(rng.integers(6))
-                obs, reward, terminated, truncated, _ = env.step(action)
-                i = g.next_state[i, action]
-                assert np.array_equal(g.obs[i], obs)
-                if terminated:
-                    assert g.terminal[i] and g.success[i] == (reward > 0)
-                    if not g.success[i]:  # lava
-                        assert g.dist[i] == UNREACHABLE
-                    break
-                if truncated:
-                    break
+@pytest.mark.parametrize(
+    "name", ["multiroom_n2", "multiroom_lava", "multiroom_key", "multiroom_ball", "multiroom_box"]
+)
+def test_graph_matches_the_simulator_along_the_oracle_plan_and_random_walks(name):
+    """Objects too: keys picked up and carried, boxes opened, balls moved."""
+    env = make_env(name)
+    rng = np.random.default_rng(0)
+    for layout in range(2):
+        obs, _ = env.reset(seed=layout)
+        plan = shortest_actions(env)
+        g = build_state_graph(env)
+        assert g.dist[0] == len(plan)
+        assert np.array_equal(g.obs[0], obs)
+        i = 0
+        for step, action in enumerate(plan):
+            obs, reward, terminated, _, _ = env.step(action)
+            i = g.next_state[i, action]
+            assert g.dist[i] == len(plan) - step - 1
+            assert np.array_equal(g.obs[i], obs)
+            assert np.array_equal(g.full_obs[i], env.unwrapped.full_image())
+        assert terminated and reward > 0 and g.success[i] and g.terminal[i]
+        env.reset(seed=layout)
+        i = 0
+        for _ in range(60):
+            action = int(rng.integers(6))
+            obs, reward, terminated, truncated, _ = env.step(action)
+            i = g.next_state[i, action]
+            assert np.array_equal(g.obs[i], obs)
+            if terminated:
+                assert g.terminal[i] and g.success[i] == (reward > 0)
+                if not g.success[i]:  # lava
+                    assert g.dist[i] == UNREACHABLE
+                break
+            if truncated:
+                break
 
 
 def test_rank_helpers_against_brute_force():
