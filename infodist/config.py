@@ -81,7 +81,8 @@ class TrainConfig(PPOConfig):
     # 2-core machine but slow down 10x when another job shares the cores, as in sweeps)
     device: str = "cpu"
     fast_rollout: bool = True  # numpy collection loop; False = TorchRL's Collector (same data)
-    progress: bool = True  # tqdm bar on stderr
+    # auto: a tqdm bar on a terminal, plain lines (no \r) otherwise; bar | lines | off
+    progress: str = "auto"
     raw_fps_frames: int = 16_384  # random-action frames timed first (summary: fps_over_raw)
     run_dir: str = "."  # filled in by Hydra with the job's output directory
     cache_dir: str = "cache"  # finished teachers / source stages shared between jobs
@@ -113,8 +114,24 @@ def _require(ok: bool, key: str, value: Any, allowed: str) -> None:
         raise ConfigError(f"invalid value {key}={value!r}: {key} must be {allowed}")
 
 
+#: ``progress`` values, and the booleans older command lines pass (true = auto, false = off).
+PROGRESS_MODES = ("auto", "bar", "lines", "off")
+_PROGRESS_ALIASES = {"true": "auto", "false": "off"}
+
+
+def progress_mode(value: object) -> str:
+    mode = _PROGRESS_ALIASES.get(str(value).lower(), str(value).lower())
+    if mode not in PROGRESS_MODES:
+        raise ConfigError(
+            f"invalid value progress={value!r}: progress must be one of "
+            f"{', '.join(PROGRESS_MODES)} (or true/false)"
+        )
+    return mode
+
+
 def validate(cfg: DictConfig) -> None:
     """Range checks that the type schema cannot express."""
+    progress_mode(cfg.progress)
     positive_ints = ("total_frames", "num_envs", "num_steps", "num_workers", "epochs")
     for key in positive_ints:
         _require(cfg[key] > 0, key, cfg[key], "a positive integer")

@@ -437,17 +437,13 @@ class Trainer:
         return (self.ctx.frames // every + 1) * every if every else 0
 
     def _progress_bar(self):
-        if not self.cfg.progress:
-            return None
-        from tqdm import tqdm
+        from infodist.progress import make_progress
 
-        return tqdm(
-            total=self.cfg.total_frames,
-            initial=self.ctx.frames,
-            unit="frames",
-            unit_scale=True,
-            dynamic_ncols=True,
-            desc=f"{self.cfg.method.name}/{self.cfg.env.name}/seed{self.cfg.seed}",
+        return make_progress(
+            self.cfg.progress,
+            self.cfg.total_frames,
+            self.ctx.frames,
+            f"{self.cfg.method.name}/{self.cfg.env.name}/seed{self.cfg.seed}",
         )
 
     def _advance_progress(self, progress, row: dict[str, Any]) -> None:
