@@ -650,6 +650,16 @@ def transfer_markdown(table: pd.DataFrame) -> list[str]:
     return lines
 
 
+def portable_path(path: Path) -> str:
+    """``path`` relative to the working directory (the repository, when run from it), or its
+    last two parts: a report names no machine's absolute paths, so it can be committed and
+    read anywhere."""
+    resolved, cwd = Path(path).resolve(), Path.cwd().resolve()
+    if cwd != Path(cwd.anchor) and resolved.is_relative_to(cwd):
+        return resolved.relative_to(cwd).as_posix() or "."
+    return Path(*resolved.parts[-2:]).as_posix()
+
+
 def write_markdown(
     path: Path,
     root: Path,
@@ -658,7 +668,7 @@ def write_markdown(
     n_resamples: int,
     seed: int,
 ) -> None:
-    lines = ["# infodist report", "", f"Runs under `{root.resolve()}`.", ""]
+    lines = ["# infodist report", "", f"Runs under `{portable_path(root)}`.", ""]
     lines += source_markdown(stages)
     if table is None:
         lines += [

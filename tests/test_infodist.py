@@ -235,8 +235,9 @@ def _hook_with_synthetic_data(tmp_path, *overrides):
     """A hook whose demos and buffers hold two kinds of 7x7 states: 'near' (all cells 8)
     labelled as successes and 'far' (all cells 2) as failures."""
     hook = instantiate(
-        infodist_cfg(tmp_path, "method.ensemble_size=2", "method.quality_layouts=0", *overrides)
-        .method.hooks[0]
+        infodist_cfg(
+            tmp_path, "method.ensemble_size=2", "method.quality_layouts=0", *overrides
+        ).method.hooks[0]
     )
     near = torch.full((64, 7, 7, 3), 8, dtype=torch.uint8)
     far = torch.full((64, 7, 7, 3), 2, dtype=torch.uint8)

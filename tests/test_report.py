@@ -301,3 +301,23 @@ def test_no_runs_is_a_clean_error(tmp_path, capsys):
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
     assert str(tmp_path / "missing") in proc.stderr
+
+
+def test_report_outputs_name_no_absolute_run_paths(multirun, tmp_path, monkeypatch):
+    """Reports are committed and read elsewhere: no file names the machine's paths."""
+    out = tmp_path / "out"
+    monkeypatch.chdir(tmp_path)
+    assert report.main([str(multirun), "--out", str(out)]) == 0
+    absolute = str(multirun.resolve())
+    for path in out.iterdir():
+        if path.suffix in (".md", ".csv"):
+            text = path.read_text()
+            assert absolute not in text and str(tmp_path.resolve()) not in text, path.name
+    assert (
+        f"Runs under `{multirun.relative_to(tmp_path).as_posix()}`"
+        in (out / "results.md").read_text()
+    )
+    monkeypatch.chdir("/")  # the runs are outside the working directory: their last parts
+    assert report.main([str(multirun), "--out", str(out)]) == 0
+    text = (out / "results.md").read_text()
+    assert absolute.lstrip("/") not in text and "Runs under `" in text
