@@ -1,0 +1,192 @@
+"""Watch a policy: a GIF of its episodes on fresh layouts.
+
+``python -m infodist.visualize checkpoint=PATH [env=NAME] [episodes=4] [seed=0]
+[sample=false] [proximity=false] [fps=6] out=episodes.gif``
+
+Each frame is minigrid's own full-grid render (``render_mode="rgb_array"``, the agent's 7x7
+view highlighted as minigrid draws it) with the episode, step, action and reward written
+below it; an episode's last frame says success or failure. ``sample=true`` samples actions
+instead of taking the argmax. ``proximity=true`` (InfODist checkpoints) adds the learned
+proximity ``f`` of each state and the step's informative reward ``f(s') - f(s) - lam U(s')``.
+Layouts are the evaluation stream of ``seed`` (``infodist.evaluate.episode_seeds``), so
+episode k is the layout ``python -m infodist.evaluate`` scores as its k-th.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from PIL import Image, ImageDraw
+
+from infodist.checkpoint import load_checkpoint
+from infodist.envs import make_env
+from infodist.errors import InfodistError
+from infodist.evaluate import _int_arg, episode_seeds
+from infodist.models import policy_networks
+from infodist.policy import model_from_checkpoint
+
+USAGE = (
+    "usage: python -m infodist.visualize checkpoint=PATH out=GIF [env=NAME] [episodes=4] "
+    "[seed=0] [sample=false] [proximity=false] [fps=6]"
+)
+ALLOWED = ("checkpoint", "out", "env", "episodes", "seed", "sample", "proximity", "fps")
+ACTION_NAMES = ("left", "right", "forward", "pickup", "drop", "toggle", "done")
+CAPTION_HEIGHT = 36
+
+
+def _bool_arg(args: dict[str, str], key: str) -> bool:
+    raw = args.get(key, "false").lower()
+    if raw not in ("true", "false"):
+        raise InfodistError(f"invalid value {key}={args[key]!r}: {key} must be true or false")
+    return raw == "true"
+
+
+def parse_args(argv: list[str]) -> dict[str, str]:
+    args: dict[str, str] = {}
+    for item in argv:
+        key, sep, value = item.partition("=")
+        if not sep or key not in ALLOWED:
+            raise InfodistError(
+                f"unknown argument {item!r}; allowed: {', '.join(ALLOWED)}\n{USAGE}"
+            )
+        args[key] = value
+    for required in ("checkpoint", "out"):
+        if required not in args:
+            raise InfodistError(f"missing {required}=...\n{USAGE}")
+    return args
+
+
+def captioned(frame: np.ndarray, lines: list[str], colour: tuple[int, int, int]) -> Image.Image:
+    """The render with a caption strip underneath (Pillow's default font)."""
+    height, width = frame.shape[:2]
+    image = Image.new("RGB", (width, height + CAPTION_HEIGHT), (20, 20, 20))
+    image.paste(Image.fromarray(frame), (0, 0))
+    draw = ImageDraw.Draw(image)
+    for i, line in enumerate(lines):
+        draw.text((4, height + 3 + 15 * i), line, fill=colour)
+    return image
+
+
+class ProximityOverlay:
+    """``f`` and the informative reward of an InfODist checkpoint's ensemble."""
+
+    def __init__(self, state: dict[str, Any], path: str) -> None:
+        from infodist.reward_quality import build_ensemble, ensemble_state, proximity_full_grid
+
+        cfg = state["config"]
+        self.full_grid = proximity_full_grid(cfg)
+        method = cfg["method"]
+        shape = (13, 13, 3) if self.full_grid else tuple(state["obs_shape"])
+        self.ensemble = build_ensemble(method, shape)
+        self.ensemble.load_state_dict(ensemble_state(state, path))
+        self.ensemble.eval()
+        self.lam = float(method.get("lam", 0.01))
+        self.goal = method.get("goal_proximity", 1.0)
+
+    @torch.no_grad()
+    def score(self, env, obs: np.ndarray) -> tuple[float, float]:
+        view = env.unwrapped.full_image() if self.full_grid else obs
+        pred = self.ensemble(torch.as_tensor(np.asarray(view)[None]))
+        return float(self.ensemble.proximity_of(pred)[0]), float(
+            self.ensemble.uncertainty_of(pred)[0]
+        )
+
+
+def episode_frames(
+    env,
+    model,
+    layout: int,
+    episode: int,
+    sample: bool,
+    generator: torch.Generator,
+    overlay: ProximityOverlay | None,
+) -> list[Image.Image]:
+    encoder, actor = policy_networks(model)
+    obs, _ = env.reset(seed=layout)
+    f, _ = overlay.score(env, obs) if overlay else (0.0, 0.0)
+    frames = [captioned(env.render(), [f"episode {episode}  step 0", ""], (230, 230, 230))]
+    total = 0.0
+    for step in range(1, env.unwrapped.max_steps + 1):
+        with torch.no_grad():
+            logits = actor(encoder(torch.as_tensor(np.asarray(obs)[None])))[0]
+        if sample:
+            action = int(torch.multinomial(logits.softmax(-1), 1, generator=generator))
+        else:
+            action = int(logits.argmax())
+        obs, reward, terminated, truncated, _ = env.step(action)
+        total += float(reward)
+        line = f"episode {episode}  step {step}  {ACTION_NAMES[action]}  reward {reward:.2f}"
+        detail = ""
+        if overlay:
+            f_next, u_next = overlay.score(env, obs)
+            if terminated and reward > 0 and overlay.goal is not None:
+                f_next = float(overlay.goal)
+            informative = f_next - f - overlay.lam * u_next
+            detail = f"f {f_next:.2f}  informative reward {informative:+.3f}"
+            f = f_next
+        colour = (230, 230, 230)
+        if terminated or truncated:
+            success = terminated and reward > 0
+            detail = f"{'SUCCESS' if success else 'FAILURE'}  return {total:.2f}  {detail}"
+            colour = (120, 230, 120) if success else (240, 110, 110)
+        frames.append(captioned(env.render(), [line, detail], colour))
+        if terminated or truncated:
+            break
+    return frames
+
+
+def write_gif(
+    checkpoint: str,
+    out: Path,
+    env_name: str | None = None,
+    episodes: int = 4,
+    seed: int = 0,
+    sample: bool = False,
+    proximity: bool = False,
+    fps: int = 6,
+) -> Path:
+    state = load_checkpoint(checkpoint)
+    cfg = state["config"]
+    env_name = env_name or cfg["env"]["name"]
+    model = model_from_checkpoint(state)
+    overlay = ProximityOverlay(state, checkpoint) if proximity else None
+    env = make_env(env_name, full_obs=cfg["env"]["full_obs"], render_mode="rgb_array")
+    generator = torch.Generator().manual_seed(seed)
+    frames: list[Image.Image] = []
+    try:
+        for k, layout in enumerate(episode_seeds(seed, episodes)):
+            frames += episode_frames(env, model, layout, k, sample, generator, overlay)
+            frames += [frames[-1]] * max(1, fps // 2)  # hold the outcome for half a second
+    finally:
+        env.close()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    frames[0].save(out, save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = parse_args(sys.argv[1:] if argv is None else argv)
+        out = write_gif(
+            args["checkpoint"],
+            Path(args["out"]),
+            args.get("env"),
+            _int_arg(args, "episodes", 4, 1),
+            _int_arg(args, "seed", 0, 0),
+            _bool_arg(args, "sample"),
+            _bool_arg(args, "proximity"),
+            _int_arg(args, "fps", 6, 1),
+        )
+    except InfodistError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
