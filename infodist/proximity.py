@@ -132,6 +132,43 @@ def proximity_targets(length: int, delta: float) -> torch.Tensor:
     return torch.full((length,), float(delta)).pow(steps_to_goal)
 
 
+def hindsight_steps(states: torch.Tensor) -> torch.Tensor:
+    """Steps to the goal of each state of a successful episode along the shortest route
+    *through the episode's own transitions* (the last state is the goal).
+
+    A state seen twice (a loop, a bump into a wall, turning round) is one node, so a detour
+    the student made and later undid does not count against the states before it. Uses
+    nothing but the episode: exact observation equality identifies states.
+    """
+    length = len(states)
+    flat = states.reshape(length, -1)
+    ids: dict[bytes, int] = {}
+    node = [ids.setdefault(row.numpy().tobytes(), len(ids)) for row in flat]
+    parents: list[set[int]] = [set() for _ in ids]
+    for a, b in zip(node[:-1], node[1:], strict=True):
+        if a != b:
+            parents[b].add(a)
+    dist = [-1] * len(ids)
+    dist[node[-1]] = 0
+    frontier = [node[-1]]
+    while frontier:
+        nxt = []
+        for b in frontier:
+            for a in parents[b]:
+                if dist[a] < 0:
+                    dist[a] = dist[b] + 1
+                    nxt.append(a)
+        frontier = nxt
+    return torch.tensor([dist[n] for n in node], dtype=torch.float32)
+
+
+def hindsight_targets(states: torch.Tensor, delta: float) -> torch.Tensor:
+    """``delta ** hindsight_steps(states)``: ``proximity_targets`` with the episode's loops cut."""
+    if not 0.0 < delta < 1.0:
+        raise ValueError(f"delta must lie in (0, 1), got {delta}")
+    return torch.full((len(states),), float(delta)).pow(hindsight_steps(states))
+
+
 def failure_targets(length: int) -> torch.Tensor:
     """States of a trajectory that did not reach the goal are regressed to proximity 0."""
     return torch.zeros(length)

@@ -354,3 +354,17 @@ def test_state_buffer_is_fifo_and_round_trips():
     copy.add(obs[:1], torch.tensor([0.9]))
     buffer.add(obs[:1], torch.tensor([0.9]))
     assert torch.equal(copy.targets, buffer.targets)
+
+
+def test_hindsight_steps_cut_the_episodes_loops():
+    from infodist.proximity import hindsight_steps, hindsight_targets
+
+    # states as ids: 0 -> 1 -> 2 -> 1 -> 3 (goal): the detour through 2 is cut for 0 and 1
+    states = torch.tensor([0, 1, 2, 1, 3], dtype=torch.uint8).reshape(5, 1, 1, 1)
+    assert hindsight_steps(states).tolist() == [2, 1, 2, 1, 0]
+    plain = proximity_targets(5, 0.9)
+    assert torch.allclose(hindsight_targets(states, 0.9), torch.tensor([0.81, 0.9, 0.81, 0.9, 1]))
+    # no loops: the paper's targets
+    straight = torch.arange(4, dtype=torch.uint8).reshape(4, 1, 1, 1)
+    assert torch.allclose(hindsight_targets(straight, 0.9), proximity_targets(4, 0.9))
+    assert plain[0] < hindsight_targets(states, 0.9)[0]

@@ -26,6 +26,7 @@ proximity_epochs: 1       # passes per PPO iteration over the fresh samples belo
 proximity_samples: 128    # success and failure states drawn per PPO iteration (each)
 proximity_batch_size: 128 # minibatch (of each kind) for both pre-training and online updates
 buffer_size: 10000        # student success / failure states kept (FIFO, each)
+success_labels: steps     # steps (paper: delta^(T-(t+1))) | hindsight (loops of the episode cut)
 agent_success_fraction: 0.5  # share of the success samples from the student (rest: demos)
 min_failures: 128         # online updates start once the failure buffer holds this many states
 proximity_obs: policy     # policy (what the student sees) | full (13x13 grid beside a 7x7 policy)
@@ -65,6 +66,7 @@ hooks:
     proximity_batch_size: ${method.proximity_batch_size}
     buffer_size: ${method.buffer_size}
     agent_success_fraction: ${method.agent_success_fraction}
+    success_labels: ${method.success_labels}
     min_failures: ${method.min_failures}
     reward_norm: ${method.reward_norm}
     proximity_obs: ${method.proximity_obs}

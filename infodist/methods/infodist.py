@@ -38,6 +38,7 @@ from infodist.proximity import (
     ProximityEnsemble,
     ensemble_mse,
     failure_targets,
+    hindsight_targets,
     make_proximity_optimizer,
     paired_mse,
     proximity_targets,
@@ -57,6 +58,11 @@ from transforms.return_normalization import ReturnNormalization
 #: or the full grid while the policy keeps its 7x7 view (like an asymmetric critic: the reward
 #: model is used only in training).
 PROXIMITY_OBS = ("policy", "full")
+
+#: Targets of the student's successful episodes (``method.success_labels``): ``steps`` is the
+#: paper's ``delta ** (T - (t + 1))``; ``hindsight`` counts the steps along the shortest route
+#: through the episode's own transitions (loops cut; ``infodist.proximity.hindsight_steps``).
+SUCCESS_LABELS = ("steps", "hindsight")
 
 #: Offsets of the hook's private seeds from ``cfg.seed`` (the student's streams stay untouched).
 ENSEMBLE_SEED, PRETRAIN_SEED = 1_000_003, 2_000_003
@@ -98,6 +104,7 @@ class InfODistHook(TrainingHook):
         reward_norm: bool = False,
         gamma: float = 0.99,
         proximity_obs: str = "policy",
+        success_labels: str = "steps",
         proximity_input: str = "raw",
         proximity_head: str = "paper",
         quality_layouts: int = 0,
@@ -114,6 +121,12 @@ class InfODistHook(TrainingHook):
                 f"invalid value method.agent_success_fraction={agent_success_fraction!r}: "
                 "must be in [0, 1]"
             )
+        if success_labels not in SUCCESS_LABELS:
+            raise ConfigError(
+                f"invalid value method.success_labels={success_labels!r}: must be one of "
+                f"{', '.join(SUCCESS_LABELS)}"
+            )
+        self.success_labels = success_labels
         if proximity_obs not in PROXIMITY_OBS:
             raise ConfigError(
                 f"invalid value method.proximity_obs={proximity_obs!r}: must be one of "
@@ -325,7 +338,11 @@ class InfODistHook(TrainingHook):
         """Finished student episodes: successes with discounted targets, failures with 0."""
         for episode in self.splitter.split(batch):
             length = len(episode.states)
-            if episode.success:
+            if episode.success and self.success_labels == "hindsight":
+                self.success_buffer.add(
+                    episode.states, hindsight_targets(episode.states, self.delta)
+                )
+            elif episode.success:
                 self.success_buffer.add(episode.states, proximity_targets(length, self.delta))
             else:
                 self.failure_buffer.add(episode.states, failure_targets(length))
