@@ -13,6 +13,21 @@ from omegaconf import DictConfig, OmegaConf
 METRICS_NAME = "metrics.csv"
 
 
+def sweep_group() -> str | None:
+    """The wandb group of a job: its Hydra sweep's directory name (None outside a sweep), so
+    every job of one ``-m`` sweep lands in one group."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+        from hydra.types import RunMode
+
+        hydra_cfg = HydraConfig.get()
+    except (ImportError, ValueError):
+        return None
+    if hydra_cfg.mode != RunMode.MULTIRUN:
+        return None
+    return Path(hydra_cfg.sweep.dir).name
+
+
 class MetricsCSV:
     """Append-only CSV whose columns grow as new metrics appear (rewritten when they do).
 
@@ -69,7 +84,7 @@ class ExperimentLogger:
             self._wandb = wandb.init(
                 project=cfg.logger.project,
                 entity=cfg.logger.entity,
-                group=cfg.logger.group,
+                group=cfg.logger.group or sweep_group(),
                 name=f"{cfg.method.name}-{cfg.env.name}-seed{cfg.seed}",
                 mode=os.environ.get("WANDB_MODE", cfg.logger.mode),
                 dir=str(run_dir),
@@ -90,6 +105,13 @@ class ExperimentLogger:
                 self._tb.add_scalar(key, value, step)
         if self._wandb is not None:
             self._wandb.log(scalars, step=step)
+
+    def summary(self, summary: dict[str, Any]) -> None:
+        """The run's ``summary.json`` as the wandb run summary (final success, frames to 0.9)."""
+        if self._wandb is not None:
+            self._wandb.summary.update(
+                {k: v for k, v in summary.items() if isinstance(v, int | float | str | bool)}
+            )
 
     def close(self) -> None:
         """Always called (``finally``): a multirun must not inherit an open wandb run."""

@@ -47,5 +47,38 @@ def main(cfg: DictConfig) -> float | None:
     return summary.get("final_success")
 
 
+#: Launcher presets and the Hydra plugin (and pip extra) each needs.
+LAUNCHER_PLUGINS = {
+    "local": ("hydra_plugins.hydra_joblib_launcher", "sweep"),
+    "joblib": ("hydra_plugins.hydra_joblib_launcher", "sweep"),
+    "slurm": ("hydra_plugins.hydra_submitit_launcher", "sweep"),
+    "submitit_local": ("hydra_plugins.hydra_submitit_launcher", "sweep"),
+    "submitit_slurm": ("hydra_plugins.hydra_submitit_launcher", "sweep"),
+}
+
+
+def check_launcher(argv: list[str]) -> None:
+    """Name the pip extra a launcher preset needs, instead of Hydra's "Could not load"."""
+    import importlib.util
+
+    for arg in argv:
+        key, _, value = arg.partition("=")
+        if key.lstrip("+") != "hydra/launcher" or value not in LAUNCHER_PLUGINS:
+            continue
+        module, extra = LAUNCHER_PLUGINS[value]
+        try:
+            found = importlib.util.find_spec(module) is not None
+        except ModuleNotFoundError:
+            found = False
+        if not found:
+            print(
+                f"error: hydra/launcher={value} needs the Hydra launcher plugin {module}; "
+                f'install it with: pip install -e ".[{extra}]"',
+                file=sys.stderr,
+            )
+            sys.exit(2)
+
+
 if __name__ == "__main__":
+    check_launcher(sys.argv[1:])
     main()

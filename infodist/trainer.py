@@ -403,6 +403,7 @@ class Trainer:
             tmp = summary_path.with_name(f".{SUMMARY_NAME}.tmp")
             tmp.write_text(json.dumps(summary, indent=2))
             os.replace(tmp, summary_path)
+            logger.summary(summary)
             return summary
         finally:
             if collector is not None:

@@ -41,9 +41,16 @@ def make_cfg(tmp_path):
     return _make
 
 
-def run_module(module: str, *args: str, cwd: Path | None = None, timeout: float = 300):
-    """Run ``python -m module args`` like a user would; returns the CompletedProcess."""
-    env = {**os.environ, "WANDB_MODE": "disabled", "HYDRA_FULL_ERROR": "0"}
+def run_module(
+    module: str,
+    *args: str,
+    cwd: Path | None = None,
+    timeout: float = 300,
+    env: dict[str, str] | None = None,
+):
+    """Run ``python -m module args`` like a user would; returns the CompletedProcess.
+    wandb is disabled unless ``env`` says otherwise."""
+    env = {**os.environ, "WANDB_MODE": "disabled", "HYDRA_FULL_ERROR": "0", **(env or {})}
     return subprocess.run(
         [sys.executable, "-m", module, *args],
         cwd=cwd or ROOT,

@@ -2,5 +2,5 @@
 backend: wandb
 project: infodist
 entity: null
-group: null
+group: null               # null: the Hydra sweep dir name in a -m sweep, none otherwise
 mode: offline

@@ -1,0 +1,69 @@
+"""The sweep paths a researcher scales out with: submitit (as on Slurm), the presets."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from hydra import compose, initialize_config_dir
+
+from infodist.train import check_launcher
+from tests.conftest import ROOT, TINY, run_module
+
+
+def test_a_two_job_sweep_through_submitit_local(tmp_path):
+    """submitit's local executor pickles and runs each job exactly as its Slurm one does."""
+    sweep = tmp_path / "multirun"
+    overrides = [o for o in TINY if not o.startswith("progress")]
+    done = run_module(
+        "infodist.train",
+        "-m",
+        "hydra/launcher=submitit_local",
+        f"hydra.sweep.dir={sweep}",
+        "hydra.launcher.timeout_min=5",
+        "seed=0,1",
+        *overrides,
+        "progress=off",
+        f"cache_dir={tmp_path / 'cache'}",
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    summaries = sorted(sweep.glob("**/summary.json"))
+    assert [json.loads(p.read_text())["seed"] for p in summaries] == [0, 1]
+    assert all(json.loads(p.read_text())["frames"] == 256 for p in summaries)
+
+
+def test_slurm_preset_composes_with_its_documented_overrides():
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose(
+            "config",
+            overrides=[
+                "hydra/launcher=slurm",
+                "hydra.launcher.partition=cpu",
+                "hydra.launcher.cpus_per_task=4",
+                "hydra.launcher.mem_gb=16",
+                "hydra.launcher.timeout_min=120",
+                "+sweep=paper",
+            ],
+            return_hydra_config=True,
+        )
+    launcher = cfg.hydra.launcher
+    assert launcher._target_.endswith("SlurmLauncher")
+    assert (launcher.partition, launcher.cpus_per_task, launcher.mem_gb) == ("cpu", 4, 16)
+    assert launcher.timeout_min == 120
+
+
+def test_missing_launcher_plugin_names_the_extra(monkeypatch, capsys):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util,
+        "find_spec",
+        lambda name, *a: None if name.startswith("hydra_plugins.") else real(name, *a),
+    )
+    with pytest.raises(SystemExit) as exit_info:
+        check_launcher(["-m", "hydra/launcher=local", "seed=0,1"])
+    assert exit_info.value.code == 2
+    assert 'pip install -e ".[sweep]"' in capsys.readouterr().err
+    check_launcher(["seed=0"])  # no launcher asked for: nothing to check
