@@ -47,11 +47,13 @@ def test_graph_matches_the_simulator_along_the_oracle_plan_and_random_walks(name
         g = build_state_graph(env)
         assert g.dist[0] == len(plan)
         assert np.array_equal(g.obs[0], obs)
+        assert g.route_doors[0] and not g.route_doors.all()  # toggling doors leaves the route
         i = 0
         for step, action in enumerate(plan):
             obs, reward, terminated, _, _ = env.step(action)
             i = g.next_state[i, action]
             assert g.dist[i] == len(plan) - step - 1
+            assert g.route_doors[i] or g.terminal[i]  # a shortest path keeps the route's doors
             assert np.array_equal(g.obs[i], obs)
             assert np.array_equal(g.full_obs[i], env.unwrapped.full_image())
         assert terminated and reward > 0 and g.success[i] and g.terminal[i]

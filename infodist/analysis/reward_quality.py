@@ -31,6 +31,9 @@ from infodist.envs.state_graph import ROOM_NAMES, UNREACHABLE, StateGraph
 #: All MiniGrid actions; ``done`` (6) and blocked moves leave the state unchanged.
 NUM_ACTIONS = 7
 METRICS = ("spearman", "sign_agreement", "argmax_optimal")
+#: Subsets every metric is also reported on (``<metric>_<split>``): the agent's room, and
+#: whether the doors are as on the way to the goal (``infodist.envs.state_graph``).
+SPLITS = (*ROOM_NAMES, "route_doors", "other_doors")
 
 #: (f, U) of a batch of observations [N, H, W, C] uint8 -> two float arrays [N].
 Scorer = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -102,8 +105,10 @@ def _graph_terms(
     state_w = np.ones(len(g)) if visits is None else visits.astype(np.float64)
     pair_w = changes.astype(np.float64) if moves is None else moves * changes
     out: dict[str, dict[str, np.ndarray]] = {}
-    for room, name in [(None, "all"), *enumerate(ROOM_NAMES)]:
-        mask = active if room is None else active & (g.room == room)
+    groups = [("all", active)]
+    groups += [(name, active & (g.room == room)) for room, name in enumerate(ROOM_NAMES)]
+    groups += [("route_doors", active & g.route_doors), ("other_doors", active & ~g.route_doors)]
+    for name, mask in groups:
         out[name] = {
             "f": scores.f[mask],
             "neg_d": -dist[mask],
@@ -148,7 +153,7 @@ def summarize(
         for k, s in enumerate(scored)
     ]
     result: dict[str, float] = {}
-    for name in ("all", *ROOM_NAMES):
+    for name in ("all", *SPLITS):
         cat = {key: np.concatenate([p[name][key] for p in parts]) for key in parts[0][name]}
         suffix = "" if name == "all" else f"_{name}"
         if visits is None:

@@ -52,6 +52,10 @@ class StateGraph:
     ``terminal[i]`` marks goal and lava states (no successors); ``success[i]`` the goal ones.
     ``next_state[i, a]`` is the state action ``a`` leads to (``i`` itself for a no-op).
     ``room[i]`` is ``FIRST_ROOM``, ``DOORWAY`` or ``LATER_ROOMS`` by the agent's cell.
+    ``route_doors[i]`` holds when the doors are as on the way from the start to the goal:
+    every door behind the agent open, every door ahead as generated (closed or locked). The
+    other states (a door reopened behind, or closed again, or opened and left) are ones no
+    shortest path and no demonstration passes through.
     """
 
     obs: np.ndarray
@@ -62,6 +66,7 @@ class StateGraph:
     success: np.ndarray
     next_state: np.ndarray
     room: np.ndarray
+    route_doors: np.ndarray
     keys: list[Any]
 
     def __len__(self) -> int:
@@ -200,8 +205,9 @@ def build_state_graph(env: gym.Env, max_states: int = 200_000) -> StateGraph:
     terminal = np.array([t for t, _ in terminal_flags])
     success = np.array([s for _, s in terminal_flags])
     dist = _distances(next_state, terminal, success)
-    obs, full, room = [], [], []
+    obs, full, room, route = [], [], [], []
     first_room = _first_room_cells(env, problem)
+    room_of, door_order = _room_geometry(env, problem)
     for key in keys:
         if isinstance(key[0], str):
             _, cell, direction, doors, locs = key
@@ -216,6 +222,7 @@ def build_state_graph(env: gym.Env, max_states: int = 200_000) -> StateGraph:
             room.append(FIRST_ROOM)
         else:
             room.append(LATER_ROOMS)
+        route.append(_on_route_doors(cell, doors, room_of, door_order, problem.start[2]))
     renderer.observe(*start)
     return StateGraph(
         obs=np.stack(obs),
@@ -226,8 +233,39 @@ def build_state_graph(env: gym.Env, max_states: int = 200_000) -> StateGraph:
         success=success,
         next_state=next_state,
         room=np.asarray(room, dtype=np.int64),
+        route_doors=np.asarray(route, dtype=bool),
         keys=keys,
     )
+
+
+def _room_geometry(env: gym.Env, problem: _Problem) -> tuple[dict[int, int], list[int]]:
+    """(cell -> room index for interior cells and entry doors, door indices in room order:
+    ``door_order[j]`` is the problem's index of room ``j + 1``'s entry door)."""
+    from infodist.envs.layout import interior_cells
+
+    room_of: dict[int, int] = {}
+    door_order: list[int] = []
+    for r, room in enumerate(env.unwrapped.rooms):
+        for x, y in interior_cells(room):
+            room_of[y * problem.width + x] = r
+        if r:
+            x, y = map(int, room.entryDoorPos)
+            cell = y * problem.width + x
+            room_of[cell] = r
+            door_order.append(problem.door_of[cell])
+    return room_of, door_order
+
+
+def _on_route_doors(
+    cell: int, doors: tuple, room_of: dict[int, int], door_order: list[int], start: tuple
+) -> bool:
+    """Doors behind the agent (entry doors of rooms 1..r) open, those ahead as at the start."""
+    r = room_of.get(cell, 0)
+    for j, door in enumerate(door_order):
+        wanted = OPEN if j + 1 <= r else start[door]
+        if doors[door] != wanted:
+            return False
+    return True
 
 
 def _first_room_cells(env: gym.Env, problem: _Problem) -> set[int]:
