@@ -53,9 +53,9 @@ class StateGraph:
     ``next_state[i, a]`` is the state action ``a`` leads to (``i`` itself for a no-op).
     ``room[i]`` is ``FIRST_ROOM``, ``DOORWAY`` or ``LATER_ROOMS`` by the agent's cell.
     ``route_doors[i]`` holds when the doors are as on the way from the start to the goal:
-    every door behind the agent open, every door ahead as generated (closed or locked). The
-    other states (a door reopened behind, or closed again, or opened and left) are ones no
-    shortest path and no demonstration passes through.
+    every door behind the agent open, every door ahead as generated (closed or locked), the
+    next one possibly open while the agent stands in front of it. The other states (a door
+    closed again behind the agent, or opened and walked away from) lie on no shortest path.
     """
 
     obs: np.ndarray
@@ -207,7 +207,7 @@ def build_state_graph(env: gym.Env, max_states: int = 200_000) -> StateGraph:
     dist = _distances(next_state, terminal, success)
     obs, full, room, route = [], [], [], []
     first_room = _first_room_cells(env, problem)
-    room_of, door_order = _room_geometry(env, problem)
+    geometry = _room_geometry(env, problem)
     for key in keys:
         if isinstance(key[0], str):
             _, cell, direction, doors, locs = key
@@ -222,7 +222,7 @@ def build_state_graph(env: gym.Env, max_states: int = 200_000) -> StateGraph:
             room.append(FIRST_ROOM)
         else:
             room.append(LATER_ROOMS)
-        route.append(_on_route_doors(cell, doors, room_of, door_order, problem.start[2]))
+        route.append(_on_route_doors(cell, doors, geometry, problem.start[2]))
     renderer.observe(*start)
     return StateGraph(
         obs=np.stack(obs),
@@ -238,14 +238,17 @@ def build_state_graph(env: gym.Env, max_states: int = 200_000) -> StateGraph:
     )
 
 
-def _room_geometry(env: gym.Env, problem: _Problem) -> tuple[dict[int, int], list[int]]:
-    """(cell -> room index for interior cells and entry doors, door indices in room order:
-    ``door_order[j]`` is the problem's index of room ``j + 1``'s entry door)."""
-    from infodist.envs.layout import interior_cells
+def _room_geometry(env: gym.Env, problem: _Problem) -> tuple[dict[int, int], list[int], list[int]]:
+    """(cell -> room index for interior cells and entry doors; door indices in room order,
+    ``door_order[j]`` being the problem's index of room ``j + 1``'s entry door; and
+    ``fronts[j]``, the cell of room ``j`` in front of that door)."""
+    from infodist.envs.layout import exit_door_front, interior_cells
 
     room_of: dict[int, int] = {}
     door_order: list[int] = []
-    for r, room in enumerate(env.unwrapped.rooms):
+    fronts: list[int] = []
+    rooms = env.unwrapped.rooms
+    for r, room in enumerate(rooms):
         for x, y in interior_cells(room):
             room_of[y * problem.width + x] = r
         if r:
@@ -253,17 +256,29 @@ def _room_geometry(env: gym.Env, problem: _Problem) -> tuple[dict[int, int], lis
             cell = y * problem.width + x
             room_of[cell] = r
             door_order.append(problem.door_of[cell])
-    return room_of, door_order
+            fx, fy = exit_door_front(rooms[r - 1])
+            fronts.append(fy * problem.width + fx)
+    return room_of, door_order, fronts
 
 
 def _on_route_doors(
-    cell: int, doors: tuple, room_of: dict[int, int], door_order: list[int], start: tuple
+    cell: int,
+    doors: tuple,
+    geometry: tuple[dict[int, int], list[int], list[int]],
+    start: tuple,
 ) -> bool:
-    """Doors behind the agent (entry doors of rooms 1..r) open, those ahead as at the start."""
+    """Doors behind the agent (entry doors of rooms 1..r) open, those ahead as at the start,
+    except the next one, which may stand open while the agent is in front of it."""
+    room_of, door_order, fronts = geometry
     r = room_of.get(cell, 0)
     for j, door in enumerate(door_order):
-        wanted = OPEN if j + 1 <= r else start[door]
-        if doors[door] != wanted:
+        if j + 1 <= r:
+            ok = doors[door] == OPEN
+        else:
+            ok = doors[door] == start[door] or (
+                j == r and cell == fronts[j] and doors[door] == OPEN
+            )
+        if not ok:
             return False
     return True
 
