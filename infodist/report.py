@@ -13,6 +13,8 @@ the curriculum's ``sources.json`` lists (they live in the shared stage cache).
 * ``reward_quality.png``: how informative InfODist's learned reward is during source training
   (sign agreement, Spearman, argmax-optimal against exact distances, uniform and on the
   student's own path; ``infodist.analysis.reward_quality``);
+* with ``--gifs N``, ``gifs/<method>-<target>.gif``: N greedy episodes of the best transferred
+  seed of each (method, target) (``infodist.visualize``);
 * ``results.csv`` / ``results.md``: final success and normalised AUC per (method, target),
   and per method the IQM over all (target, seed) scores with a stratified-bootstrap 95% CI.
 
@@ -736,6 +738,36 @@ def make_report(
     return [out / name for name in OUTPUT_NAMES if name in written]
 
 
+GIF_DIRNAME = "gifs"
+
+
+def episode_gifs(runs: Sequence[Run], out: Path, episodes: int) -> list[Path]:
+    """One GIF per (method, target): the best transfer seed's policy (highest final success,
+    then fewest frames to the threshold) on the target's evaluation layouts of seed 0."""
+    from infodist.visualize import write_gif
+
+    transfer, _ = split_runs(runs)
+    best: dict[tuple[str, str], Run] = {}
+    for run in transfer:
+        key = (run.method, run.env)
+        rank = (final_success(run), -(run.summary.get("frames_to_threshold") or 1e18))
+        if key not in best or rank > (
+            final_success(best[key]),
+            -(best[key].summary.get("frames_to_threshold") or 1e18),
+        ):
+            best[key] = run
+    written = []
+    for (method, env), run in sorted(best.items()):
+        checkpoint = run.path / "checkpoint.pt"
+        if not checkpoint.exists():
+            note(f"{method} on {env}: seed {run.seed} has no checkpoint.pt, skipping its GIF")
+            continue
+        path = out / f"{method}-{env}.gif"
+        write_gif(str(checkpoint), path, env, episodes, seed=0)
+        written.append(path)
+    return written
+
+
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog="python -m infodist.report", description=__doc__.split("\n")[0]
@@ -744,6 +776,14 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--out", type=Path, default=None, help="output dir (default DIR/report)")
     parser.add_argument("--resamples", type=int, default=N_RESAMPLES, help="bootstrap resamples")
     parser.add_argument("--seed", type=int, default=BOOTSTRAP_SEED, help="bootstrap RNG seed")
+    parser.add_argument(
+        "--gifs",
+        type=int,
+        default=0,
+        metavar="EPISODES",
+        help="also write gifs/<method>-<target>.gif: EPISODES greedy episodes of each "
+        "(method, target)'s best transferred seed (default 0: none)",
+    )
     return parser.parse_args(argv)
 
 
@@ -753,6 +793,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = args.out if args.out is not None else root / REPORT_DIRNAME
     try:
         written = make_report(root, out, args.resamples, args.seed)
+        if args.gifs:
+            written += episode_gifs(collect_runs(root), out / GIF_DIRNAME, args.gifs)
     except NoRunsError as err:
         print(f"infodist.report: {err}", file=sys.stderr)
         return 2
