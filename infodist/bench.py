@@ -198,7 +198,10 @@ def measure(spec: dict[str, Any], threads: int | None = None) -> dict[str, float
 # -- the table --------------------------------------------------------------------------------
 #: Bench-only overrides: InfODist's demonstrations come from the exact oracle, so the timed
 #: loop (proximity inference + online refits + PPO) needs no teacher to be trained first.
-METHOD_EXTRAS = {"infodist": ["method.demonstrator=oracle"]}
+METHOD_EXTRAS = {
+    name: ["method.demonstrator=oracle", "method.quality_layouts=0"]
+    for name in ("infodist", "infodist_full", "infodist_control")
+}
 
 
 def measure_all(specs: dict[str, dict[str, Any]], repeats: int) -> dict[str, dict[str, Any]]:

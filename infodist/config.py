@@ -61,7 +61,9 @@ class CurriculumConfig:
 
 @dataclass
 class CheckpointConfig:
-    every_updates: int = 10  # atomic checkpoint period (also written at the end)
+    # atomic checkpoint period (also written at the end): 50 updates ~ 100k frames, 25-50 s on
+    # 2 cores; InfODist's 100k-state buffers make each checkpoint ~30 MB (~1 s with fsync)
+    every_updates: int = 50
 
 
 @dataclass

@@ -25,7 +25,10 @@ pretrain_epochs: 5        # passes over the expert data before RL
 proximity_epochs: 1       # passes per PPO iteration over the fresh samples below
 proximity_samples: 128    # success and failure states drawn per PPO iteration (each)
 proximity_batch_size: 128 # minibatch (of each kind) for both pre-training and online updates
-buffer_size: 10000        # student success / failure states kept (FIFO, each)
+buffer_size: 100000       # student success / failure states kept (FIFO, each). goal_prox: 10,000;
+                          # 100,000 keeps the early, broad failures, and the reward stays more
+                          # informative: sign agreement 0.74 vs 0.63, Spearman 0.64 vs 0.57,
+                          # greedy 0.9 at 75k vs 89k frames (M1, 3 seeds; results/infodist_reward)
 success_labels: steps     # steps (paper: delta^(T-(t+1))) | hindsight (loops of the episode cut)
 agent_success_fraction: 0.5  # share of the success samples from the student (rest: demos)
 min_failures: 128         # online updates start once the failure buffer holds this many states

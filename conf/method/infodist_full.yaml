@@ -2,7 +2,7 @@
 # the proximity ensemble sees the full 13x13 grid as one-hot cells while the policy keeps its
 # 7x7 view (the reward model is only used in training, like an asymmetric critic), is
 # pre-trained on 2,000 teacher demonstrations for 20 epochs, takes 4 online steps per PPO
-# iteration, and keeps 100k student success / failure states. Only what the paper's InfODist
+# iteration (the 100k-state buffers are method=infodist's). Only what the paper's InfODist
 # may use: a teacher's demonstrations, the student's own episodes and goal termination.
 # Costs ~3x the frames/s of method=infodist on 2 CPU cores.
 defaults:
@@ -15,4 +15,3 @@ proximity_input: onehot
 demo_count: 2000
 pretrain_epochs: 20
 proximity_samples: 512
-buffer_size: 100000

@@ -98,7 +98,7 @@ class InfODistHook(TrainingHook):
         proximity_epochs: int = 1,
         proximity_samples: int = 128,
         proximity_batch_size: int = 128,
-        buffer_size: int = 10_000,
+        buffer_size: int = 100_000,
         agent_success_fraction: float = 0.5,
         min_failures: int = 128,
         reward_norm: bool = False,
