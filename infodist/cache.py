@@ -22,10 +22,17 @@ CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 STAGE_OF_KIND = {"sources": "source", "teachers": "teacher"}
 
 
+#: Evaluation settings a stage's summary depends on: ``final_success`` (episodes) and
+#: ``frames_to_threshold`` (threshold, period, whether frame 0 is evaluated), by which the
+#: curriculum ranks source seeds. A resume may change them; a cached stage may not.
+SUMMARY_EVAL_KEYS = ("episodes", "success_threshold", "every_frames", "at_start")
+
+
 def stage_key(cfg: DictConfig) -> str:
     """Stable hash of everything that changes a stage's result (not logging or I/O paths)."""
     payload = comparable_config(cfg)
     payload["total_frames"] = int(cfg.total_frames)
+    payload["eval"] = {key: cfg.eval[key] for key in SUMMARY_EVAL_KEYS}
     blob = json.dumps(payload, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
