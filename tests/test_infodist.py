@@ -287,3 +287,18 @@ def test_configured_goal_rule_and_penalty_reach_the_transforms(tmp_path):
     cfg = infodist_cfg(tmp_path, "method.goal_proximity=null", "method.lam=0")
     reward, penalty = make_method(cfg).batch_transforms[:2]
     assert reward.goal_proximity is None and penalty.lam == 0.0
+
+
+def test_demonstration_files_of_different_state_kinds_never_collide(tmp_path):
+    """A full-grid run's oracle demos must not be loaded by a 7x7 run (and vice versa)."""
+    from infodist.demonstrations import demonstrations_path
+
+    view = demonstrations_path(tmp_path, "multiroom_n2", "oracle", "greedy", 200, 0)
+    full = demonstrations_path(tmp_path, "multiroom_n2", "oracle", "greedy", 200, 0, "full")
+    assert view != full and view.name == "demos-multiroom_n2-oracle-n200-seed0.pt"
+    hooks = [
+        instantiate(infodist_cfg(tmp_path, *o).method.hooks[0])
+        for o in ((), ("env.full_obs=true",), ("method.proximity_obs=full",))
+    ]
+    assert [h.full_grid for h in hooks] == [False, True, True]
+    assert [h.obs_key for h in hooks] == ["observation", "observation", "full_grid"]
