@@ -15,8 +15,8 @@ from collections.abc import Callable
 import numpy as np
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
+from infodist.cli import int_arg, run_command
 from infodist.envs import make_env
-from infodist.errors import InfodistError
 
 #: Offset between training and evaluation seed streams, so evaluation layouts are fresh.
 EVAL_STREAM = 7_919
@@ -88,41 +88,17 @@ USAGE = (
 )
 
 
-def parse_args(argv: list[str]) -> dict[str, str]:
-    allowed = {"checkpoint", "env", "episodes", "seed", "num_envs"}
-    args: dict[str, str] = {}
-    for item in argv:
-        key, sep, value = item.partition("=")
-        if not sep or key not in allowed:
-            raise InfodistError(
-                f"unknown argument {item!r}; allowed: {', '.join(sorted(allowed))}\n{USAGE}"
-            )
-        args[key] = value
-    if "checkpoint" not in args:
-        raise InfodistError(f"missing checkpoint=PATH\n{USAGE}")
-    return args
-
-
-def _int_arg(args: dict[str, str], key: str, default: int, minimum: int) -> int:
-    raw = args.get(key, str(default))
-    try:
-        value = int(raw)
-    except ValueError:
-        value = minimum - 1
-    if value < minimum:
-        raise InfodistError(f"invalid value {key}={raw!r}: {key} must be an integer >= {minimum}")
-    return value
+ALLOWED = ("checkpoint", "env", "episodes", "num_envs", "seed")
 
 
 def main(argv: list[str] | None = None) -> int:
     from infodist.checkpoint import load_checkpoint
     from infodist.policy import GreedyPolicy, model_from_checkpoint
 
-    try:
-        args = parse_args(sys.argv[1:] if argv is None else argv)
-        episodes = _int_arg(args, "episodes", 200, 1)
-        seed = _int_arg(args, "seed", 0, 0)
-        num_envs = _int_arg(args, "num_envs", 20, 1)
+    def body(args: dict[str, str]) -> str:
+        episodes = int_arg(args, "episodes", 200, 1)
+        seed = int_arg(args, "seed", 0, 0)
+        num_envs = int_arg(args, "num_envs", 20, 1)
         state = load_checkpoint(args["checkpoint"])
         env_cfg = state["config"]["env"]
         env_name = args.get("env", env_cfg["name"])
@@ -130,11 +106,9 @@ def main(argv: list[str] | None = None) -> int:
         result = evaluate_greedy(
             policy.act, env_name, episodes, seed, env_cfg["full_obs"], num_envs
         )
-    except InfodistError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    print(json.dumps(result))
-    return 0
+        return json.dumps(result)
+
+    return run_command(argv, ALLOWED, USAGE, ("checkpoint",), body)
 
 
 if __name__ == "__main__":

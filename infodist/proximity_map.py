@@ -22,11 +22,10 @@ import numpy as np
 
 from infodist.analysis.layouts import state_graphs
 from infodist.analysis.reward_probe import horizon_of, score_ensemble
-from infodist.analysis.reward_quality import exact_proximity
+from infodist.analysis.reward_quality import GraphScores, exact_proximity, reward_quality
 from infodist.checkpoint import load_checkpoint
+from infodist.cli import int_arg, run_command
 from infodist.envs.state_graph import StateGraph
-from infodist.errors import InfodistError
-from infodist.evaluate import _int_arg
 from infodist.reward_quality import build_ensemble, ensemble_state, proximity_full_grid
 
 USAGE = (
@@ -77,8 +76,6 @@ def draw(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from infodist.analysis.reward_quality import GraphScores
 
     width = graph.full_obs.shape[1]
     grid = graph.full_obs[0][..., 0].T  # [y, x] object ids of the start state
@@ -141,26 +138,10 @@ def draw(
     plt.close(fig)
 
 
-def parse_args(argv: list[str]) -> dict[str, str]:
-    args: dict[str, str] = {}
-    for item in argv:
-        key, sep, value = item.partition("=")
-        if not sep or key not in ALLOWED:
-            raise InfodistError(
-                f"unknown argument {item!r}; allowed: {', '.join(ALLOWED)}\n{USAGE}"
-            )
-        args[key] = value
-    for required in ("checkpoint", "out"):
-        if required not in args:
-            raise InfodistError(f"missing {required}=...\n{USAGE}")
-    return args
-
-
 def main(argv: list[str] | None = None) -> int:
-    try:
-        args = parse_args(sys.argv[1:] if argv is None else argv)
-        layout = _int_arg(args, "layout", 0, 0)
-        seed = _int_arg(args, "seed", 0, 0)
+    def body(args: dict[str, str]) -> str:
+        layout = int_arg(args, "layout", 0, 0)
+        seed = int_arg(args, "seed", 0, 0)
         state = load_checkpoint(args["checkpoint"])
         cfg = state["config"]
         method = cfg["method"]
@@ -171,8 +152,6 @@ def main(argv: list[str] | None = None) -> int:
         ensemble.load_state_dict(ensemble_state(state, args["checkpoint"]))
         ensemble.eval()
         scored = score_ensemble(ensemble, [graph], full)[0]
-        from infodist.analysis.reward_quality import reward_quality
-
         lam, goal = float(method.get("lam", 0.01)), method.get("goal_proximity", 1.0)
         q = reward_quality([scored], lam, goal, horizon_of(env_name))
         title = (
@@ -189,11 +168,9 @@ def main(argv: list[str] | None = None) -> int:
             Path(args["out"]),
             title,
         )
-    except InfodistError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    print(args["out"])
-    return 0
+        return args["out"]
+
+    return run_command(argv, ALLOWED, USAGE, ("checkpoint", "out"), body)
 
 
 if __name__ == "__main__":

@@ -19,8 +19,8 @@ import torch
 
 from infodist.analysis.reward_probe import RewardQualityProbe
 from infodist.checkpoint import load_checkpoint
+from infodist.cli import int_arg, run_command
 from infodist.errors import InfodistError
-from infodist.evaluate import _int_arg
 from infodist.policy import model_from_checkpoint
 from infodist.proximity import ProximityEnsemble
 
@@ -30,20 +30,6 @@ USAGE = (
     "checkpoint must come from method=infodist"
 )
 ALLOWED = ("checkpoint", "env", "layouts", "seed", "episodes")
-
-
-def parse_args(argv: list[str]) -> dict[str, str]:
-    args: dict[str, str] = {}
-    for item in argv:
-        key, sep, value = item.partition("=")
-        if not sep or key not in ALLOWED:
-            raise InfodistError(
-                f"unknown argument {item!r}; allowed: {', '.join(ALLOWED)}\n{USAGE}"
-            )
-        args[key] = value
-    if "checkpoint" not in args:
-        raise InfodistError(f"missing checkpoint=PATH\n{USAGE}")
-    return args
 
 
 def ensemble_state(state: dict[str, Any], path: str) -> dict[str, torch.Tensor]:
@@ -109,20 +95,19 @@ def measure_checkpoint(
 
 
 def main(argv: list[str] | None = None) -> int:
-    try:
-        args = parse_args(sys.argv[1:] if argv is None else argv)
+    def body(args: dict[str, str]) -> str:
         result = measure_checkpoint(
             args["checkpoint"],
             args.get("env"),
-            _int_arg(args, "layouts", 50, 1),
-            _int_arg(args, "seed", 0, 0),
-            _int_arg(args, "episodes", 4, 0),
+            int_arg(args, "layouts", 50, 1),
+            int_arg(args, "seed", 0, 0),
+            int_arg(args, "episodes", 4, 0),
         )
-    except InfodistError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in result.items()}))
-    return 0
+        return json.dumps(
+            {k: round(v, 4) if isinstance(v, float) else v for k, v in result.items()}
+        )
+
+    return run_command(argv, ALLOWED, USAGE, ("checkpoint",), body)
 
 
 if __name__ == "__main__":

@@ -23,9 +23,9 @@ import torch
 from PIL import Image, ImageDraw
 
 from infodist.checkpoint import load_checkpoint
+from infodist.cli import bool_arg, int_arg, run_command
 from infodist.envs import make_env
-from infodist.errors import InfodistError
-from infodist.evaluate import _int_arg, episode_seeds
+from infodist.evaluate import episode_seeds
 from infodist.models import policy_networks
 from infodist.policy import model_from_checkpoint
 
@@ -36,28 +36,6 @@ USAGE = (
 ALLOWED = ("checkpoint", "out", "env", "episodes", "seed", "sample", "proximity", "fps")
 ACTION_NAMES = ("left", "right", "forward", "pickup", "drop", "toggle", "done")
 CAPTION_HEIGHT = 36
-
-
-def _bool_arg(args: dict[str, str], key: str) -> bool:
-    raw = args.get(key, "false").lower()
-    if raw not in ("true", "false"):
-        raise InfodistError(f"invalid value {key}={args[key]!r}: {key} must be true or false")
-    return raw == "true"
-
-
-def parse_args(argv: list[str]) -> dict[str, str]:
-    args: dict[str, str] = {}
-    for item in argv:
-        key, sep, value = item.partition("=")
-        if not sep or key not in ALLOWED:
-            raise InfodistError(
-                f"unknown argument {item!r}; allowed: {', '.join(ALLOWED)}\n{USAGE}"
-            )
-        args[key] = value
-    for required in ("checkpoint", "out"):
-        if required not in args:
-            raise InfodistError(f"missing {required}=...\n{USAGE}")
-    return args
 
 
 def captioned(frame: np.ndarray, lines: list[str], colour: tuple[int, int, int]) -> Image.Image:
@@ -169,23 +147,20 @@ def write_gif(
 
 
 def main(argv: list[str] | None = None) -> int:
-    try:
-        args = parse_args(sys.argv[1:] if argv is None else argv)
+    def body(args: dict[str, str]) -> str:
         out = write_gif(
             args["checkpoint"],
             Path(args["out"]),
             args.get("env"),
-            _int_arg(args, "episodes", 4, 1),
-            _int_arg(args, "seed", 0, 0),
-            _bool_arg(args, "sample"),
-            _bool_arg(args, "proximity"),
-            _int_arg(args, "fps", 6, 1),
+            int_arg(args, "episodes", 4, 1),
+            int_arg(args, "seed", 0, 0),
+            bool_arg(args, "sample"),
+            bool_arg(args, "proximity"),
+            int_arg(args, "fps", 6, 1),
         )
-    except InfodistError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    print(out)
-    return 0
+        return str(out)
+
+    return run_command(argv, ALLOWED, USAGE, ("checkpoint", "out"), body)
 
 
 if __name__ == "__main__":
