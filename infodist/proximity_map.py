@@ -36,30 +36,22 @@ HEADINGS = ("right", "down", "left", "up")
 _VEC = ((1, 0), (0, 1), (-1, 0), (0, -1))
 
 
-def cell_maps(graph: StateGraph, values: np.ndarray, width: int) -> np.ndarray:
-    """[4, H, W] value of the first-reached state of each (cell, heading); NaN elsewhere."""
-    maps = np.full((4, width, width), np.nan)
-    seen = set()
-    for i in np.argsort(graph.depth, kind="stable"):
-        key = graph.keys[i]
-        if isinstance(key[0], str):
-            continue
-        cell, heading = key[0], key[1]
-        if (cell, heading) in seen:
-            continue
-        seen.add((cell, heading))
-        maps[heading, cell // width, cell % width] = values[i]
-    return maps
-
-
-def first_states(graph: StateGraph, width: int) -> dict[tuple[int, int], int]:
-    """(cell, heading) -> index of the state first reached there."""
+def first_states(graph: StateGraph) -> dict[tuple[int, int], int]:
+    """(cell, heading) -> index of the state first reached there (terminal states skipped)."""
     out: dict[tuple[int, int], int] = {}
     for i in np.argsort(graph.depth, kind="stable"):
         key = graph.keys[i]
         if not isinstance(key[0], str):
             out.setdefault((key[0], key[1]), int(i))
     return out
+
+
+def cell_maps(states: dict[tuple[int, int], int], values: np.ndarray, width: int) -> np.ndarray:
+    """[4, H, W] value of the first-reached state of each (cell, heading); NaN elsewhere."""
+    maps = np.full((4, width, width), np.nan)
+    for (cell, heading), i in states.items():
+        maps[heading, cell // width, cell % width] = values[i]
+    return maps
 
 
 def draw(
@@ -79,10 +71,10 @@ def draw(
 
     width = graph.full_obs.shape[1]
     grid = graph.full_obs[0][..., 0].T  # [y, x] object ids of the start state
-    exact = cell_maps(graph, exact_proximity(graph, delta), width)
-    learned = cell_maps(graph, f, width)
+    states = first_states(graph)
+    exact = cell_maps(states, exact_proximity(graph, delta), width)
+    learned = cell_maps(states, f, width)
     rewards = GraphScores(graph, f, u).rewards(lam, goal_proximity)
-    states = first_states(graph, width)
 
     fig, axes = plt.subplots(2, 3, figsize=(12, 8.4))
     panels = [

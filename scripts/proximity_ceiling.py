@@ -18,7 +18,8 @@ import numpy as np
 import torch
 
 from infodist.analysis.layouts import TRAIN_STREAM, state_graphs
-from infodist.analysis.reward_quality import GraphScores, exact_proximity, summarize
+from infodist.analysis.reward_probe import score_ensemble
+from infodist.analysis.reward_quality import exact_proximity, summarize
 from infodist.envs.multiroom import STEPS_PER_ROOM
 from infodist.envs.registry import SPECS
 from infodist.proximity import ProximityEnsemble, ensemble_mse
@@ -105,20 +106,8 @@ def main() -> None:
             losses.append(loss.item())
     train_s = time.perf_counter() - start
 
-    @torch.no_grad()
-    def scorer(batch: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        pred = ensemble(torch.as_tensor(batch))
-        return (
-            ProximityEnsemble.proximity_of(pred).numpy(),
-            ProximityEnsemble.uncertainty_of(pred).numpy(),
-        )
-
     def score(graphs):
-        scored = []
-        for g in graphs:
-            f, u = scorer(g.full_obs if full else g.obs)
-            scored.append(GraphScores(g, f.astype(np.float64), u.astype(np.float64)))
-        return summarize(scored, 0.0, 1.0, horizon)
+        return summarize(score_ensemble(ensemble, graphs, full), 0.0, 1.0, horizon)
 
     test_scores = score(test)
     train_scores = score(train[: args.test_layouts])

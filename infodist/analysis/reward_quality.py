@@ -21,7 +21,7 @@ from them); ``weights`` turns every average into one over the visits of a policy
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,9 +34,6 @@ METRICS = ("spearman", "sign_agreement", "argmax_optimal")
 #: Subsets every metric is also reported on (``<metric>_<split>``): the agent's room, and
 #: whether the doors are as on the way to the goal (``infodist.envs.state_graph``).
 SPLITS = (*ROOM_NAMES, "route_doors", "other_doors")
-
-#: (f, U) of a batch of observations [N, H, W, C] uint8 -> two float arrays [N].
-Scorer = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
 def rankdata(x: np.ndarray) -> np.ndarray:
@@ -136,7 +133,8 @@ def summarize(
     visits: Sequence[np.ndarray] | None = None,
     moves: Sequence[np.ndarray] | None = None,
 ) -> dict[str, float]:
-    """The three metrics over all graphs, overall and by room (``<metric>_<room>``).
+    """The three metrics over all graphs, overall and on each of ``SPLITS``
+    (``<metric>_<split>``).
 
     ``visits[k]`` (per state) and ``moves[k]`` (per state and action, [N, 7]) weight graph k
     by what a policy actually did there; without them every state and move counts once.
@@ -172,17 +170,6 @@ def summarize(
             else float("nan")
         )
     return result
-
-
-def score_graphs(
-    graphs: Sequence[StateGraph], scorer: Scorer, full_obs: bool = False
-) -> list[GraphScores]:
-    """Run ``scorer`` once over the states of all graphs (one batch per graph)."""
-    out = []
-    for g in graphs:
-        f, u = scorer(g.full_obs if full_obs else g.obs)
-        out.append(GraphScores(g, np.asarray(f, np.float64), np.asarray(u, np.float64)))
-    return out
 
 
 def reward_quality(

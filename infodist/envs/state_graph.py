@@ -206,8 +206,8 @@ def build_state_graph(env: gym.Env, max_states: int = 200_000) -> StateGraph:
     success = np.array([s for _, s in terminal_flags])
     dist = _distances(next_state, terminal, success)
     obs, full, room, route = [], [], [], []
-    first_room = _first_room_cells(env, problem)
     geometry = _room_geometry(env, problem)
+    room_of = geometry[0]
     for key in keys:
         if isinstance(key[0], str):
             _, cell, direction, doors, locs = key
@@ -218,7 +218,7 @@ def build_state_graph(env: gym.Env, max_states: int = 200_000) -> StateGraph:
         full.append(grid)
         if cell in problem.door_of:
             room.append(DOORWAY)
-        elif cell in first_room:
+        elif room_of.get(cell) == 0:
             room.append(FIRST_ROOM)
         else:
             room.append(LATER_ROOMS)
@@ -281,12 +281,6 @@ def _on_route_doors(
         if not ok:
             return False
     return True
-
-
-def _first_room_cells(env: gym.Env, problem: _Problem) -> set[int]:
-    from infodist.envs.layout import interior_cells
-
-    return {y * problem.width + x for x, y in interior_cells(env.unwrapped.rooms[0])}
 
 
 def _distances(next_state: np.ndarray, terminal: np.ndarray, success: np.ndarray) -> np.ndarray:
