@@ -746,15 +746,15 @@ def episode_gifs(runs: Sequence[Run], out: Path, episodes: int) -> list[Path]:
     then fewest frames to the threshold) on the target's evaluation layouts of seed 0."""
     from infodist.visualize import write_gif
 
+    def rank(run: Run) -> tuple[float, float]:
+        frames = run.summary.get("frames_to_threshold")
+        return final_success(run), -(math.inf if frames is None else frames)
+
     transfer, _ = split_runs(runs)
     best: dict[tuple[str, str], Run] = {}
     for run in transfer:
         key = (run.method, run.env)
-        rank = (final_success(run), -(run.summary.get("frames_to_threshold") or 1e18))
-        if key not in best or rank > (
-            final_success(best[key]),
-            -(best[key].summary.get("frames_to_threshold") or 1e18),
-        ):
+        if key not in best or rank(run) > rank(best[key]):
             best[key] = run
     written = []
     for (method, env), run in sorted(best.items()):
