@@ -97,3 +97,37 @@ def train_then_resume(make_cfg, run_dir: Path, *overrides: str, frames: int = 38
     summary = resumed.train()
     assert summary["resumed"] and summary["frames"] == frames
     return summary
+
+
+def fake_infodist_checkpoint(
+    path: Path, proximity_obs: str = "policy", proximity_input: str = "raw"
+):
+    """An InfODist-shaped checkpoint (random 7x7 policy, 2-member ensemble) for the commands
+    that read one (reward_quality, proximity_map, visualize, report --gifs)."""
+    from infodist.models import make_actor_critic
+    from infodist.proximity import ProximityEnsemble
+    from infodist.vector_env import NUM_ACTIONS
+
+    torch.manual_seed(0)
+    model = make_actor_critic((7, 7, 3), NUM_ACTIONS)
+    shape = (13, 13, 3) if proximity_obs == "full" else (7, 7, 3)
+    ensemble = ProximityEnsemble(shape, 2, proximity_input)
+    method = {
+        "name": "infodist",
+        "ensemble_size": 2,
+        "lam": 0.01,
+        "goal_proximity": 1.0,
+        "delta": 0.95,
+        "proximity_obs": proximity_obs,
+        "proximity_input": proximity_input,
+    }
+    state = {
+        "model": model.state_dict(),
+        "hooks": [{"ensemble": ensemble.state_dict()}],
+        "obs_shape": [7, 7, 3],
+        "frames": 0,
+        "config": {"seed": 0, "method": method, "env": {"name": "multiroom_n2", "full_obs": False}},
+    }
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    torch.save(state, path)
+    return path

@@ -324,12 +324,12 @@ def test_report_outputs_name_no_absolute_run_paths(multirun, tmp_path, monkeypat
 
 
 def test_gifs_of_each_method_and_targets_best_transferred_seed(multirun, tmp_path, capsys):
-    from tests.test_reward_quality import _fake_infodist_checkpoint
+    from tests.conftest import fake_infodist_checkpoint
 
     # infodist on key: seed 0 (final 0.6) beats seed 1 (0.4); only seed 0 gets a checkpoint
     best = multirun / "infodist" / "multiroom_key" / "default" / "seed0"
-    _fake_infodist_checkpoint(best / "checkpoint.pt")
-    _fake_infodist_checkpoint(multirun / "infodist" / "multiroom_key" / "default" / "seed1" / "x")
+    fake_infodist_checkpoint(best / "checkpoint.pt")
+    fake_infodist_checkpoint(multirun / "infodist" / "multiroom_key" / "default" / "seed1" / "x")
     out = tmp_path / "out"
     assert report.main([str(multirun), "--out", str(out), "--gifs", "1"]) == 0
     gifs = sorted(p.name for p in (out / "gifs").glob("*.gif"))

@@ -24,7 +24,7 @@ from infodist.envs.state_graph import UNREACHABLE, build_state_graph
 from infodist.models import make_actor_critic
 from infodist.proximity import AgentFrame, ProximityEnsemble, onehot_cells
 from infodist.vector_env import FULL_GRID_KEY, NUM_ACTIONS, MiniGridVecEnv
-from tests.conftest import run_module
+from tests.conftest import fake_infodist_checkpoint, run_module
 
 HORIZON = 40
 
@@ -197,33 +197,8 @@ def test_full_grid_observation_beside_the_view_equals_the_full_obs_env():
             assert np.array_equal(a[FULL_GRID_KEY][done], b["observation"][done])
 
 
-def _fake_infodist_checkpoint(path, proximity_obs="policy", proximity_input="raw"):
-    torch.manual_seed(0)
-    model = make_actor_critic((7, 7, 3), NUM_ACTIONS)
-    shape = (13, 13, 3) if proximity_obs == "full" else (7, 7, 3)
-    ensemble = ProximityEnsemble(shape, 2, proximity_input)
-    method = {
-        "name": "infodist",
-        "ensemble_size": 2,
-        "lam": 0.01,
-        "goal_proximity": 1.0,
-        "delta": 0.95,
-        "proximity_obs": proximity_obs,
-        "proximity_input": proximity_input,
-    }
-    state = {
-        "model": model.state_dict(),
-        "hooks": [{"ensemble": ensemble.state_dict()}],
-        "obs_shape": [7, 7, 3],
-        "frames": 0,
-        "config": {"seed": 0, "method": method, "env": {"name": "multiroom_n2", "full_obs": False}},
-    }
-    torch.save(state, path)
-    return path
-
-
 def test_reward_quality_and_map_commands_on_a_tiny_checkpoint(tmp_path):
-    ckpt = _fake_infodist_checkpoint(tmp_path / "checkpoint.pt", "full", "onehot")
+    ckpt = fake_infodist_checkpoint(tmp_path / "checkpoint.pt", "full", "onehot")
     done = run_module(
         "infodist.reward_quality", f"checkpoint={ckpt}", "layouts=2", "episodes=1", timeout=120
     )
@@ -252,7 +227,7 @@ def test_commands_reject_bad_input_in_one_line(tmp_path):
     done = run_module("infodist.reward_quality", "layouts=3")
     assert done.returncode == 2 and "missing checkpoint" in done.stderr
     ckpt = tmp_path / "sparse.pt"
-    state = torch.load(_fake_infodist_checkpoint(ckpt), weights_only=False)
+    state = torch.load(fake_infodist_checkpoint(ckpt), weights_only=False)
     state["hooks"] = []
     state["config"]["method"]["name"] = "sparse"
     torch.save(state, ckpt)

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 from PIL import Image
 
-from tests.conftest import run_module
-from tests.test_reward_quality import _fake_infodist_checkpoint
+from tests.conftest import fake_infodist_checkpoint, run_module
 
 
 def test_gif_of_greedy_episodes_with_the_proximity_overlay(tmp_path):
-    ckpt = _fake_infodist_checkpoint(tmp_path / "checkpoint.pt")
+    ckpt = fake_infodist_checkpoint(tmp_path / "checkpoint.pt")
     out = tmp_path / "episodes.gif"
     done = run_module(
         "infodist.visualize",
@@ -30,7 +29,7 @@ def test_gif_of_greedy_episodes_with_the_proximity_overlay(tmp_path):
 def test_visualize_rejects_bad_input_in_one_line(tmp_path):
     done = run_module("infodist.visualize", f"out={tmp_path / 'x.gif'}")
     assert done.returncode == 2 and "missing checkpoint" in done.stderr
-    ckpt = _fake_infodist_checkpoint(tmp_path / "checkpoint.pt")
+    ckpt = fake_infodist_checkpoint(tmp_path / "checkpoint.pt")
     done = run_module("infodist.visualize", f"checkpoint={ckpt}", "out=x.gif", "sample=maybe")
     assert done.returncode == 2 and "sample must be true or false" in done.stderr
     assert "Traceback" not in done.stderr
