@@ -17,6 +17,7 @@ from tensordict import TensorDictBase
 class Episode:
     states: torch.Tensor  # [T, H, W, C] uint8, terminal observation included
     success: bool
+    terminated: bool = False  # ended in a terminal state (goal, lava), not a time-out
 
 
 class EpisodeSplitter:
@@ -35,6 +36,8 @@ class EpisodeSplitter:
         next_obs = batch.get(("next", self.obs_key))
         done = batch.get(("next", "done")).reshape(batch.shape)
         success = batch.get(("next", "success")).reshape(batch.shape)
+        terminated = batch.get(("next", "terminated"), None)
+        terminated = success if terminated is None else terminated.reshape(batch.shape)
         num_envs = batch.shape[0]
         if self._pending is None or len(self._pending) != num_envs:
             self._pending = [obs[e, :0] for e in range(num_envs)]
@@ -45,7 +48,9 @@ class EpisodeSplitter:
                 states = torch.cat(
                     [self._pending[env], obs[env, start : end + 1], next_obs[env, end : end + 1]]
                 )
-                episodes.append(Episode(states, bool(success[env, end])))
+                episodes.append(
+                    Episode(states, bool(success[env, end]), bool(terminated[env, end]))
+                )
                 self._pending[env] = obs[env, :0]
                 start = end + 1
             self._pending[env] = torch.cat([self._pending[env], obs[env, start:]])

@@ -333,6 +333,44 @@ def paired_mse(
     )
 
 
+@torch.no_grad()
+def bootstrap_targets(
+    ensemble: ProximityEnsemble,
+    next_obs: torch.Tensor,
+    kinds: torch.Tensor,
+    delta: float,
+    goal_proximity: float = 1.0,
+) -> torch.Tensor:
+    """[K, N] one-step targets of each member for transitions ``s -> s'``.
+
+    The exact proximity obeys ``delta ** d(s) = delta * max_a delta ** d(s'_a)``: a state is
+    one step further from the goal than its best successor. So ``s`` regresses to ``delta``
+    times its successor's proximity: the goal's ``goal_proximity``, 0 after a death, else the
+    member's own clipped prediction of ``s'`` (each member bootstraps on itself, so the
+    ensemble's disagreement stays an uncertainty). Uses only the student's own transitions.
+    """
+    from infodist.state_buffer import DEAD, GOAL
+
+    successor = ensemble(next_obs).clamp(0.0, 1.0)
+    successor = torch.where(kinds == GOAL, torch.full_like(successor, goal_proximity), successor)
+    successor = torch.where(kinds == DEAD, torch.zeros_like(successor), successor)
+    return float(delta) * successor
+
+
+def expectile_loss(predictions: torch.Tensor, targets: torch.Tensor, tau: float) -> torch.Tensor:
+    """Asymmetric squared error ``|tau - 1(u < 0)| u ** 2`` with ``u = target - prediction``.
+
+    From one sampled action per state, ``tau`` near 1 fits the upper expectile of the targets
+    of the actions the student tried: an estimate of the max over actions in the Bellman
+    relation above (IQL's value loss, Kostrikov et al. 2022); ``tau = 0.5`` is half the MSE.
+    """
+    if not 0.0 < tau < 1.0:
+        raise ValueError(f"the expectile must lie in (0, 1), got {tau}")
+    u = targets - predictions
+    weight = torch.where(u < 0, 1.0 - tau, tau)
+    return (weight * u.square()).mean()
+
+
 def make_proximity_optimizer(ensemble: ProximityEnsemble, lr: float = 1e-3) -> torch.optim.Adam:
     # foreach: the same update bit for bit as the per-tensor loop, in far fewer kernels for
     # the ensemble's K x 10 parameter tensors.

@@ -9,10 +9,12 @@ import pytest
 from omegaconf import OmegaConf
 
 from infodist.cache import cached_stage
+from infodist.checkpoint import CHECKPOINT_NAME, load_checkpoint
 from infodist.curriculum import best_source, run_curriculum, source_config
 from infodist.errors import InfodistError
 from infodist.evaluate import evaluate_greedy
 from infodist.policy import load_policy
+from infodist.trainer import Trainer
 from tests.conftest import run_module
 
 CURRICULUM = (
@@ -125,3 +127,44 @@ def test_transfer_budgets_and_ppo_overrides(make_cfg):
     assert transfer.eval.at_start
     other = transfer_config(make_cfg("env=multiroom_ball", "curriculum.transfer_frames=999"), None)
     assert other.total_frames == 999 and not other.normalize_advantage
+
+
+def test_transfer_initial_weights_are_the_best_sources_checkpoint(make_cfg, tmp_path, monkeypatch):
+    """Three sources with known summaries (the best in the middle, so neither "first" nor
+    "last" passes): the transfer model starts from exactly that checkpoint's weights."""
+    import torch
+
+    import infodist.curriculum as curriculum
+
+    runs = []
+    for seed in range(3):
+        run_dir = tmp_path / f"source{seed}"
+        Trainer(make_cfg(f"seed={seed}", run_dir=run_dir)).train()
+        runs.append(run_dir)
+    fake = [
+        {"seed": 0, "final_success": 0.90, "frames_to_threshold": None},
+        {"seed": 1, "final_success": 0.97, "frames_to_threshold": 60_000},
+        {"seed": 2, "final_success": 0.97, "frames_to_threshold": 80_000},
+    ]
+    for summary, run_dir in zip(fake, runs, strict=True):
+        summary["run_dir"] = str(run_dir)
+    monkeypatch.setattr(curriculum, "run_sources", lambda cfg, train: fake)
+    initial = {}
+
+    class Recording(Trainer):
+        def __init__(self, cfg, **kwargs):
+            super().__init__(cfg, **kwargs)
+            initial.update({k: v.clone() for k, v in self.model.state_dict().items()})
+
+    monkeypatch.setattr(curriculum, "Trainer", Recording)
+    cfg = make_cfg("env=multiroom_ball", f"cache_dir={tmp_path / 'cache'}", *CURRICULUM)
+    summary = run_curriculum(cfg)
+    assert summary["source_seed"] == 1 and summary["source_run"] == str(runs[1])
+    expected = load_checkpoint(runs[1] / CHECKPOINT_NAME)["model"]
+    assert initial.keys() == expected.keys()
+    for key, value in expected.items():
+        torch.testing.assert_close(initial[key], value, rtol=0, atol=0, msg=key)
+    other = load_checkpoint(runs[2] / CHECKPOINT_NAME)["model"]
+    assert any(not torch.equal(other[k], expected[k]) for k in expected), "sources must differ"
+    recorded = json.loads((tmp_path / "run" / "sources.json").read_text())
+    assert recorded["best"]["seed"] == 1 and len(recorded["all"]) == 3

@@ -29,6 +29,9 @@ buffer_size: 100000       # student success / failure states kept (FIFO, each). 
                           # 100,000 keeps the early, broad failures, and the reward stays more
                           # informative: sign agreement 0.74 vs 0.63, Spearman 0.64 vs 0.57,
                           # greedy 0.9 at 75k vs 89k frames (M1, 3 seeds; results/infodist_reward)
+proximity_loss: paper     # paper (failures -> 0) | bootstrap (student transitions -> delta f(s'),
+                          # an upper expectile; infodist.methods.infodist.PROXIMITY_LOSSES)
+expectile: 0.9            # tau of the bootstrap loss (0.5: plain regression)
 success_labels: steps     # steps (paper: delta^(T-(t+1))) | hindsight (loops of the episode cut)
 agent_success_fraction: 0.5  # share of the success samples from the student (rest: demos)
 min_failures: 128         # online updates start once the failure buffer holds this many states
@@ -78,6 +81,8 @@ hooks:
     quality_layouts: ${method.quality_layouts}
     quality_episodes: ${method.quality_episodes}
     quality_every_frames: ${eval.every_frames}
+    proximity_loss: ${method.proximity_loss}
+    expectile: ${method.expectile}
 batch_transforms: []
 loss:
   _target_: infodist.ppo.make_ppo_loss

@@ -36,14 +36,17 @@ from infodist.hooks import TrainContext, TrainingHook
 from infodist.models import OBS_KEY
 from infodist.proximity import (
     ProximityEnsemble,
+    bootstrap_targets,
     ensemble_mse,
+    expectile_loss,
     failure_targets,
     hindsight_targets,
     make_proximity_optimizer,
+    members_mse,
     paired_mse,
     proximity_targets,
 )
-from infodist.state_buffer import StateBuffer
+from infodist.state_buffer import StateBuffer, TransitionBuffer
 from infodist.vector_env import FULL_GRID_KEY
 from transforms.proximity import (
     ENV_REWARD_KEY,
@@ -63,6 +66,14 @@ PROXIMITY_OBS = ("policy", "full")
 #: paper's ``delta ** (T - (t + 1))``; ``hindsight`` counts the steps along the shortest route
 #: through the episode's own transitions (loops cut; ``infodist.proximity.hindsight_steps``).
 SUCCESS_LABELS = ("steps", "hindsight")
+
+#: What the student's unsuccessful states are regressed to (``method.proximity_loss``):
+#: ``paper``: 0 (the paper's loss; wrong for a time-out one step short of the goal);
+#: ``bootstrap``: ``delta`` times the proximity of the state that followed, as an upper
+#: expectile over the student's transitions (``infodist.proximity.bootstrap_targets``), so
+#: every state the student visits gets a label consistent with its neighbours'. Successes and
+#: demonstrations keep the paper's discounted targets in both.
+PROXIMITY_LOSSES = ("paper", "bootstrap")
 
 #: Offsets of the hook's private seeds from ``cfg.seed`` (the student's streams stay untouched).
 ENSEMBLE_SEED, PRETRAIN_SEED = 1_000_003, 2_000_003
@@ -110,6 +121,8 @@ class InfODistHook(TrainingHook):
         quality_layouts: int = 0,
         quality_episodes: int = 4,
         quality_every_frames: int = 20_480,
+        proximity_loss: str = "paper",
+        expectile: float = 0.9,
     ) -> None:
         if demonstrator not in DEMONSTRATORS:
             raise ConfigError(
@@ -127,6 +140,14 @@ class InfODistHook(TrainingHook):
                 f"{', '.join(SUCCESS_LABELS)}"
             )
         self.success_labels = success_labels
+        if proximity_loss not in PROXIMITY_LOSSES:
+            raise ConfigError(
+                f"invalid value method.proximity_loss={proximity_loss!r}: must be one of "
+                f"{', '.join(PROXIMITY_LOSSES)}"
+            )
+        if not 0.0 < expectile < 1.0:
+            raise ConfigError(f"invalid value method.expectile={expectile!r}: must be in (0, 1)")
+        self.proximity_loss, self.expectile = proximity_loss, float(expectile)
         if proximity_obs not in PROXIMITY_OBS:
             raise ConfigError(
                 f"invalid value method.proximity_obs={proximity_obs!r}: must be one of "
@@ -160,6 +181,9 @@ class InfODistHook(TrainingHook):
         self.optimizer = make_proximity_optimizer(self.ensemble, proximity_lr)
         self.success_buffer = StateBuffer(buffer_size, obs_shape)
         self.failure_buffer = StateBuffer(buffer_size, obs_shape)
+        self.transitions = (
+            TransitionBuffer(buffer_size, obs_shape) if proximity_loss == "bootstrap" else None
+        )
         self.splitter = EpisodeSplitter(self.obs_key)
         self.normalizer = ReturnNormalization(gamma) if reward_norm else None
         self.demos: TensorDict | None = None
@@ -261,6 +285,7 @@ class InfODistHook(TrainingHook):
             "optimizer": self.optimizer.state_dict(),
             "success_buffer": self.success_buffer.state_dict(),
             "failure_buffer": self.failure_buffer.state_dict(),
+            "transitions": None if self.transitions is None else self.transitions.state_dict(),
             "normalizer": None if self.normalizer is None else self.normalizer.state_dict(),
         }
 
@@ -270,6 +295,8 @@ class InfODistHook(TrainingHook):
         self.optimizer.load_state_dict(state["optimizer"])
         self.success_buffer.load_state_dict(state["success_buffer"])
         self.failure_buffer.load_state_dict(state["failure_buffer"])
+        if self.transitions is not None and state.get("transitions") is not None:
+            self.transitions.load_state_dict(state["transitions"])
         if self.normalizer is not None and state["normalizer"] is not None:
             self.normalizer.load_state_dict(state["normalizer"])
         self._restored = True
@@ -338,6 +365,8 @@ class InfODistHook(TrainingHook):
         """Finished student episodes: successes with discounted targets, failures with 0."""
         for episode in self.splitter.split(batch):
             length = len(episode.states)
+            if self.transitions is not None:
+                self.transitions.add_episode(episode.states, episode.success, episode.terminated)
             if episode.success and self.success_labels == "hindsight":
                 self.success_buffer.add(
                     episode.states, hindsight_targets(episode.states, self.delta)
@@ -365,6 +394,8 @@ class InfODistHook(TrainingHook):
 
     def update_proximity(self) -> dict[str, float]:
         """One online round: fresh success and failure samples, ``proximity_epochs`` passes."""
+        if self.transitions is not None:
+            return self.update_bootstrapped()
         success_obs, success_targets = self.sample_success(self.proximity_samples)
         failure_obs, failure_targets_ = self.failure_buffer.sample(self.proximity_samples)
         totals = {"loss": 0.0, "loss_success": 0.0, "loss_failure": 0.0}
@@ -391,4 +422,43 @@ class InfODistHook(TrainingHook):
         # The mean proximity the ensemble gave the round's samples, as it trained on them.
         metrics["proximity/f_success"] = float(torch.cat(f_success).mean())
         metrics["proximity/f_failure"] = float(torch.cat(f_failure).mean())
+        return metrics
+
+    def update_bootstrapped(self) -> dict[str, float]:
+        """``proximity_loss=bootstrap``: successes and demonstrations regress to their
+        discounted targets, the student's transitions to ``delta`` times the proximity of the
+        state that followed (an upper expectile), instead of failures to 0."""
+        assert self.transitions is not None
+        success_obs, success_targets = self.sample_success(self.proximity_samples)
+        obs, next_obs, kinds = self.transitions.sample(self.proximity_samples)
+        totals = {"loss": 0.0, "loss_success": 0.0, "loss_bootstrap": 0.0}
+        f_success, f_student = [], []
+        steps = 0
+        for _ in range(self.proximity_epochs):
+            success_rows = torch.randperm(len(success_obs)).split(self.proximity_batch_size)
+            rows = torch.randperm(len(obs)).split(self.proximity_batch_size)
+            for s_rows, t_rows in zip(success_rows, rows, strict=False):
+                targets = bootstrap_targets(
+                    self.ensemble,
+                    next_obs[t_rows],
+                    kinds[t_rows],
+                    self.delta,
+                    1.0 if self.goal_proximity is None else float(self.goal_proximity),
+                )
+                predictions = self.ensemble(torch.cat([success_obs[s_rows], obs[t_rows]]))
+                split = len(s_rows)
+                success_loss = members_mse(predictions[:, :split], success_targets[s_rows])
+                bootstrap_loss = expectile_loss(predictions[:, split:], targets, self.expectile)
+                self._step(success_loss + bootstrap_loss)
+                f = ProximityEnsemble.proximity_of(predictions.detach())
+                f_success.append(f[:split])
+                f_student.append(f[split:])
+                totals["loss_success"] += success_loss.item()
+                totals["loss_bootstrap"] += bootstrap_loss.item()
+                totals["loss"] += success_loss.item() + bootstrap_loss.item()
+                steps += 1
+        metrics = {f"proximity/{k}": v / max(steps, 1) for k, v in totals.items()}
+        metrics["proximity/f_success"] = float(torch.cat(f_success).mean())
+        metrics["proximity/f_student"] = float(torch.cat(f_student).mean())
+        metrics["proximity/transitions"] = len(self.transitions)
         return metrics
