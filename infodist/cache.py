@@ -28,9 +28,16 @@ STAGE_OF_KIND = {"sources": "source", "teachers": "teacher"}
 SUMMARY_EVAL_KEYS = ("episodes", "success_threshold", "every_frames", "at_start")
 
 
+#: Bumped whenever a code change alters what a stage computes from the same config, so that
+#: stages cached by older code are retrained rather than silently reused.
+#: 2: GAE bootstraps on ``V(s')`` at every step (infodist.ppo.make_gae, shifted=False).
+RESULTS_VERSION = 2
+
+
 def stage_key(cfg: DictConfig) -> str:
     """Stable hash of everything that changes a stage's result (not logging or I/O paths)."""
     payload = comparable_config(cfg)
+    payload["results_version"] = RESULTS_VERSION
     payload["total_frames"] = int(cfg.total_frames)
     payload["eval"] = {key: cfg.eval[key] for key in SUMMARY_EVAL_KEYS}
     blob = json.dumps(payload, sort_keys=True, default=str)

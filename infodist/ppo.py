@@ -60,13 +60,20 @@ def make_ppo_loss(model: ActorValueOperator, ppo: PPOConfig) -> ClipPPOLoss:
 
 
 def make_gae(model: ActorValueOperator, cfg: PPOConfig) -> GAE:
-    """GAE over a [num_envs, steps] batch; bootstraps on truncation, not on termination."""
+    """GAE over a [num_envs, steps] batch; bootstraps on truncation, not on termination.
+
+    ``shifted=False``: the critic is evaluated on ``("next", "observation")`` itself. TorchRL
+    0.15's ``shifted=True`` (next values read off the following row) gives the last step of
+    every env whose episode ended mid-batch its own value as the next value instead of
+    ``V(s')`` (tests/test_ppo.py shows it on a 6-step batch); MiniGrid's failed episodes all
+    end that way, by time-out.
+    """
     return GAE(
         gamma=cfg.gamma,
         lmbda=cfg.gae_lambda,
         value_network=model.get_value_operator(),
         average_gae=False,
-        shifted=True,
+        shifted=False,
     )
 
 

@@ -77,6 +77,17 @@ def ppo_minibatch(n: int = 32, seed: int = 0) -> TensorDict:
     )
 
 
+def reference_gae(values, next_values, reward, done, terminated, gamma, lmbda):
+    """GAE by the textbook recursion over [envs, T] tensors (bootstrap unless terminated)."""
+    advantage = torch.zeros_like(reward)
+    running = torch.zeros(reward.shape[0])
+    for t in reversed(range(reward.shape[1])):
+        delta = reward[:, t] + gamma * next_values[:, t] * (~terminated[:, t]) - values[:, t]
+        running = delta + gamma * lmbda * (~done[:, t]) * running
+        advantage[:, t] = running
+    return advantage, advantage + values
+
+
 @pytest.fixture(scope="module")
 def one_torch_thread():
     """Small convs on a shared 2-core machine: a second thread only adds contention."""

@@ -51,3 +51,12 @@ def test_result_neutral_overrides_keep_the_key(override):
 
 def test_method_settings_are_part_of_the_key():
     assert key("method=infodist") != key("method=infodist", "method.lam=0")
+
+
+def test_a_results_version_bump_changes_the_key(monkeypatch):
+    """Stages cached by code that computed something else are not reused."""
+    import infodist.cache as cache
+
+    before = key()
+    monkeypatch.setattr(cache, "RESULTS_VERSION", cache.RESULTS_VERSION + 1)
+    assert key() != before

@@ -170,3 +170,34 @@ def test_runs_and_resumes_with_its_horizons(make_cfg, tmp_path, guide_path):
     assert resumed.resumed and torch.equal(resumed.method.hooks[0].roll_in.horizon, horizon)
     summary = resumed.train()
     assert summary["resumed"] and summary["frames"] == 384
+
+
+def test_guide_acts_greedily_even_while_the_collector_samples():
+    """The guide is a real stochastic actor: its executed actions are its logits' argmax on the
+    observations it acted on, though the rollout itself runs in sampling mode."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    torch.manual_seed(0)
+    base = MiniGridVecEnv("multiroom_n2", 4, seed=0)
+    executed, seen = [], []
+    step = base._step
+
+    def recording_step(td):
+        executed.append(td.get("action").clone())
+        seen.append(td.get("observation").clone())
+        return step(td)
+
+    base._step = recording_step
+    guide = make_actor_critic((7, 7, 3), 7).get_policy_operator()
+    env = TransformedEnv(base, JumpStartRollIn(max_horizon=5, guide=guide))
+    learner = make_actor_critic((7, 7, 3), 7).get_policy_operator()
+    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+        rollout = env.rollout(60, learner, break_when_any_done=False)
+    guided = rollout.get(GUIDE_STEP_KEY).squeeze(-1)
+    executed, seen = torch.stack(executed, dim=1), torch.stack(seen, dim=1)
+    with torch.no_grad():
+        logits = guide(TensorDict({"observation": seen[guided]}, [int(guided.sum())]))
+    greedy = logits.get("logits").argmax(-1)
+    assert guided.sum() >= 20
+    assert torch.equal(executed[guided], greedy)
+    env.close()

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import torch
 from tensordict import TensorDict
+from tensordict.nn import TensorDictModule
 from torchrl.objectives import ClipPPOLoss
 
 from infodist.models import make_actor_critic
-from infodist.ppo import PPOConfig, loss_total, make_ppo_loss
-from tests.conftest import ppo_minibatch
+from infodist.ppo import PPOConfig, loss_total, make_gae, make_ppo_loss
+from tests.conftest import ppo_minibatch, reference_gae
 
 
 def minibatch() -> TensorDict:
@@ -62,3 +63,82 @@ def test_foreach_adam_is_the_per_tensor_adam_bit_for_bit():
         params[foreach] = [p.detach().clone() for p in model.parameters()]
     for a, b in zip(params[False], params[True], strict=True):
         assert torch.equal(a, b)
+
+
+class IdentityCritic:
+    """``V(s) = s``: a value network whose every value can be read off the batch."""
+
+    def get_value_operator(self):
+        return TensorDictModule(
+            lambda x: x.clone(), in_keys=["observation"], out_keys=["state_value"]
+        )
+
+
+def test_gae_bootstraps_every_step_on_its_own_next_state():
+    """One env, 6 steps, an episode cut by time-out after step 2 (bootstrap on the time-out's
+    own last state, 50, then a fresh episode), gamma = lambda = 1, no reward: the advantage is
+    the value of the state each episode's trace ends on minus V(s). TorchRL 0.15's
+    ``shifted=True`` GAE ends the second episode on V(s_5) = 5 instead of V(s'_5) = 100."""
+    obs = torch.arange(6.0).reshape(1, 6, 1)
+    next_obs = torch.cat([obs[:, 1:], torch.tensor([[[100.0]]])], 1)
+    next_obs[0, 2] = 50.0
+    done = torch.zeros(1, 6, 1, dtype=torch.bool)
+    done[0, 2] = True
+    batch = TensorDict(
+        {
+            "observation": obs,
+            "next": {
+                "observation": next_obs,
+                "reward": torch.zeros(1, 6, 1),
+                "done": done,
+                "terminated": torch.zeros_like(done),
+            },
+        },
+        [1, 6],
+    )
+    make_gae(IdentityCritic(), PPOConfig(gamma=1.0, gae_lambda=1.0))(batch)
+    expected = [50.0 - 0, 50 - 1, 50 - 2, 100 - 3, 100 - 4, 100 - 5]
+    assert batch.get("advantage").ravel().tolist() == expected
+
+
+def test_gae_equals_the_textbook_recursion_on_a_collected_batch():
+    torch.manual_seed(0)
+    model = make_actor_critic((7, 7, 3), 7)
+    g = torch.Generator().manual_seed(1)
+    envs, steps = 3, 12
+    obs = torch.randint(0, 11, (envs, steps + 1, 7, 7, 3), generator=g, dtype=torch.uint8)
+    next_obs = obs[:, 1:].clone()
+    obs = obs[:, :-1]
+    reward = torch.rand(envs, steps, generator=g)
+    terminated = torch.zeros(envs, steps, dtype=torch.bool)
+    truncated = torch.zeros(envs, steps, dtype=torch.bool)
+    terminated[0, 4], truncated[1, 5], truncated[2, 2], terminated[2, 8] = True, True, True, True
+    done = terminated | truncated
+    # an episode's last observation, then the next one's reset observation as the next row
+    next_obs[done] = torch.randint(
+        0, 11, (int(done.sum()), 7, 7, 3), generator=g, dtype=torch.uint8
+    )
+    batch = TensorDict(
+        {
+            "observation": obs,
+            "next": {
+                "observation": next_obs,
+                "reward": reward[..., None],
+                "done": done[..., None],
+                "terminated": terminated[..., None],
+            },
+        },
+        [envs, steps],
+    )
+    ppo = PPOConfig(gamma=0.9, gae_lambda=0.8)
+    with torch.no_grad():
+        make_gae(model, ppo)(batch)
+        value = model.get_value_operator()
+
+        def v(x):
+            td = TensorDict({"observation": x.reshape(-1, 7, 7, 3)}, [x.shape[0] * x.shape[1]])
+            return value(td).get("state_value").reshape(envs, steps)
+
+        advantage, target = reference_gae(v(obs), v(next_obs), reward, done, terminated, 0.9, 0.8)
+    torch.testing.assert_close(batch.get("advantage").squeeze(-1), advantage)
+    torch.testing.assert_close(batch.get("value_target").squeeze(-1), target)
