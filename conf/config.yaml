@@ -15,9 +15,9 @@ hydra:
     chdir: false
     config:
       override_dirname:
-        # keys that do not change the result (or are already in the path) stay out of it
-        exclude_keys: [method, env, seed, total_frames, logger, progress, torch_threads,
-                       num_workers, pipeline, fast_rollout, raw_fps_frames, cache_dir, hydra.run.dir]
+        # infodist.run_name drops the keys already in the path and the result-neutral ones
+        # (infodist/run_keys.py: one list for the run dir, the stage cache and resume)
+        exclude_keys: []
   run:
     dir: runs/${method.name}/${env.name}/${infodist.run_name:${hydra:job.override_dirname}}/seed${seed}
   sweep:

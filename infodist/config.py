@@ -81,7 +81,6 @@ class TrainConfig(PPOConfig):
     pipeline: bool = False
     torch_threads: int = 1  # intra-op threads; 0 = one per core (2 threads gain ~7% on an idle
     # 2-core machine but slow down 10x when another job shares the cores, as in sweeps)
-    device: str = "cpu"
     fast_rollout: bool = True  # numpy collection loop; False = TorchRL's Collector (same data)
     # auto: a tqdm bar on a terminal, plain lines (no \r) otherwise; bar | lines | off
     progress: str = "auto"
@@ -178,12 +177,6 @@ def validate(cfg: DictConfig) -> None:
         "analysis.feature_rank_every",
         cfg.analysis.feature_rank_every,
         ">= 0 (0 = off)",
-    )
-    _require(
-        cfg.device == "cpu" or cfg.device.startswith("cuda"),
-        "device",
-        cfg.device,
-        "'cpu' or 'cuda[:N]'",
     )
 
 

@@ -13,14 +13,13 @@ and minimises whatever ``loss_*`` terms the loss module returns.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import torch
 from omegaconf import DictConfig
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import Transform
 from torchrl.modules import ActorValueOperator
 from torchrl.objectives import LossModule
@@ -41,7 +40,6 @@ class TrainContext:
     run_dir: Path
     frames: int = 0
     updates: int = 0
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
 class TrainingHook:
@@ -50,10 +48,6 @@ class TrainingHook:
     def setup(self, ctx: TrainContext) -> None:
         """Called once after the model, loss and optimiser exist. On a resume the trainer
         calls ``load_state_dict`` first, so ``setup`` can skip work the state restores."""
-
-    def wrap_policy(self, policy: TensorDictModuleBase, ctx: TrainContext) -> TensorDictModuleBase:
-        """Return the module the collector acts with (a roll-in guide wraps the learner)."""
-        return policy
 
     def env_observations(self) -> tuple[str, ...]:
         """Extra observation keys the training env must emit beside ``observation`` (e.g.

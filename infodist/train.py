@@ -12,12 +12,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from infodist.config import register_schema
 from infodist.errors import InfodistError
-
-
-def run_name(override_dirname: str) -> str:
-    """Name of the output sub-dir: the overrides that change the run, or 'default'."""
-    return override_dirname.replace("/", "_") or "default"
-
+from infodist.run_keys import run_name
 
 OmegaConf.register_new_resolver("infodist.run_name", run_name, replace=True)
 register_schema()

@@ -38,6 +38,7 @@ from infodist.models import make_actor_critic
 from infodist.policy import GreedyPolicy
 from infodist.ppo import make_gae, make_minibatch_buffer, ppo_update
 from infodist.rollout import FastRollout, PipelinedRollout
+from infodist.run_keys import resume_comparable
 from infodist.vector_env import (
     FULL_GRID_KEY,
     NUM_ACTIONS,
@@ -53,23 +54,6 @@ RESUME_STATE_KEYS = ("model", "loss", "optimizer", "hooks", "frames", "updates",
 logging.getLogger("torchrl").setLevel(logging.WARNING)
 #: Config keys that may change between a run and its resume (budgets, logging, collection
 #: mechanics); the cache key (infodist.cache.stage_key) ignores them too.
-RESUMABLE_KEYS = (
-    "total_frames",
-    "logger",
-    "progress",
-    "eval",
-    "checkpoint",
-    "run_dir",
-    "cache_dir",
-    "curriculum",
-    "stage",
-    # How frames are collected, not which: the same batches, up to float rounding in the
-    # last bit of log-probs for odd shard sizes (tests/test_rollout.py).
-    "num_workers",
-    "pipeline",
-    "fast_rollout",
-    "raw_fps_frames",
-)
 
 
 @dataclass
@@ -121,7 +105,7 @@ def seed_everything(seed: int) -> None:
 def comparable_config(cfg: DictConfig | dict) -> dict[str, Any]:
     """The part of a config that must match for a resume to continue the same run."""
     container = cfg if isinstance(cfg, dict) else OmegaConf.to_container(cfg, resolve=True)
-    return {k: v for k, v in container.items() if k not in RESUMABLE_KEYS}
+    return resume_comparable(container)
 
 
 def check_resumable(saved: dict, cfg: DictConfig, path: Path) -> None:
@@ -249,13 +233,13 @@ class Trainer:
         )
 
     # -- evaluation -------------------------------------------------------------------------
-    def evaluate(self, episodes: int | None = None) -> dict[str, float]:
+    def evaluate(self) -> dict[str, float]:
         """Greedy success on fresh layouts (the evaluation seed stream of ``cfg.seed``)."""
         self.model.eval()
         result = evaluate_greedy(
             GreedyPolicy(self.model).act,
             self.cfg.env.name,
-            episodes or self.cfg.eval.episodes,
+            self.cfg.eval.episodes,
             self.cfg.seed,
             self.cfg.env.full_obs,
             self.cfg.eval.num_envs,
@@ -313,11 +297,8 @@ class Trainer:
             full_grid=FULL_GRID_KEY in {k for h in self.method.hooks for k in h.env_observations()},
         )
         env_transforms = [t for hook in self.method.hooks for t in hook.env_transforms()]
-        base_policy = self.model.get_policy_operator()
-        policy = base_policy
-        for hook in self.method.hooks:
-            policy = hook.wrap_policy(policy, self.ctx)
-        if cfg.fast_rollout and not env_transforms and policy is base_policy:
+        policy = self.model.get_policy_operator()
+        if cfg.fast_rollout and not env_transforms:
             rollout = PipelinedRollout if cfg.pipeline else FastRollout
             return rollout(env, self.model, frames_per_batch, total)
         if env_transforms:

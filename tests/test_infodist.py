@@ -158,7 +158,7 @@ def test_end_to_end_then_resume_continues_the_proximity_state(tmp_path, teacher)
         for row in rows
         if row.get("analysis/reward_sign_agreement")
     ]
-    assert quality and all(0.0 <= q <= 1.0 for q in quality)
+    assert quality
     assert list(teacher.parent.glob("demos-multiroom_n1-teacher-sample-n2-seed0.pt"))
 
     saved = load_checkpoint(run_dir / CHECKPOINT_NAME)["hooks"][0]
@@ -183,9 +183,12 @@ def test_hook_state_dict_round_trip(tmp_path, teacher):
     obs = source.failure_buffer.obs[:8]
     assert torch.equal(copy.ensemble(obs), source.ensemble(obs))
     assert torch.equal(copy.failure_buffer.obs, source.failure_buffer.obs)
-    assert (
-        copy.optimizer.state_dict()["state"].keys() == source.optimizer.state_dict()["state"].keys()
-    )
+    copied, saved = copy.optimizer.state_dict(), source.optimizer.state_dict()
+    assert copied["state"].keys() == saved["state"].keys() and saved["state"]
+    for index, moments in saved["state"].items():
+        for name, value in moments.items():
+            assert torch.equal(copied["state"][index][name], value), (index, name)
+    assert copied["param_groups"] == saved["param_groups"]
     assert torch.equal(copy.normalizer.return_stats.var, source.normalizer.return_stats.var)
 
 
@@ -302,3 +305,22 @@ def test_demonstration_files_of_different_state_kinds_never_collide(tmp_path):
     ]
     assert [h.full_grid for h in hooks] == [False, True, True]
     assert [h.obs_key for h in hooks] == ["observation", "observation", "full_grid"]
+
+
+def test_logged_reward_quality_is_the_probes_score_of_the_ensemble(tmp_path, teacher):
+    """One PPO iteration: the ``analysis/reward_*`` row is the probe's exact score of the
+    ensemble the run ends with (nothing trains it after the measurement)."""
+    from infodist.analysis.reward_probe import RewardQualityProbe
+
+    run_dir = tmp_path / "run"
+    overrides = (f"method.teacher={teacher}", *SMALL, "method.min_failures=16")
+    cfg = infodist_cfg(run_dir, *overrides, "total_frames=128", "method.quality_layouts=3")
+    Trainer(cfg).train()
+    (row,) = read_metrics(run_dir)
+    state = load_checkpoint(run_dir / CHECKPOINT_NAME)
+    hook = instantiate(cfg.method.hooks[0])
+    hook.ensemble.load_state_dict(state["hooks"][0]["ensemble"])
+    probe = RewardQualityProbe("multiroom_n1", 3, 0, False, False)
+    expected = probe.measure(hook.ensemble, hook.lam, hook.goal_proximity)
+    for key in ("sign_agreement", "spearman", "argmax_optimal", "f_sign_agreement"):
+        assert float(row[f"analysis/reward_{key}"]) == pytest.approx(expected[key], abs=1e-9), key

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 
@@ -98,8 +99,26 @@ def test_pipelined_raw_rate_steps_every_shard():
 
     vec = make_gym_vector_env("multiroom_n1", 4, 1, pipeline=True)
     assert vec.shards == [(0, 2), (2, 4)]
+    waits = {0: [], 1: []}
+    wait = vec.step_shard_wait
+
+    def recording_wait(shard):
+        out = wait(shard)
+        waits[shard].append(np.array(out[0], copy=True))  # the shard's observations
+        return out
+
+    vec.step_shard_wait = recording_wait
     assert random_action_rate(vec, 400, pipelined=True) > 0
     assert vec.closed
+    # 400 frames over 4 envs: 100 lockstep rounds, each shard stepped in every one (+1 drain)
+    assert [len(waits[0]), len(waits[1])] == [101, 101]
+    for shard, observations in waits.items():
+        assert all(o.shape[0] == 2 for o in observations)
+        changed = sum(
+            not np.array_equal(a, b)
+            for a, b in zip(observations[:-1], observations[1:], strict=True)
+        )
+        assert changed >= 50, f"shard {shard}'s envs did not move"
 
 
 @pytest.mark.parametrize(
@@ -123,4 +142,16 @@ def test_fast_path_keeps_the_learning_curve(make_cfg, tmp_path, variant):
         keep = [i for i, name in enumerate(header) if not name.startswith("time/")]
         rows.append([[line.split(",")[i] for i in keep] for line in text])
     assert len(rows[0]) >= 3  # header + at least two updates
-    assert rows[0] == rows[1]
+    if "pipeline=true" not in variant:
+        assert rows[0] == rows[1]  # the same batched computation: bit for bit on any CPU
+        return
+    # Shard-wise policy GEMMs equal the batched ones bit for bit with MKL on 8-row shards;
+    # other BLAS libraries may round the last bit differently, so compare within rounding.
+    assert rows[0][0] == rows[1][0]
+    for a, b in zip(rows[0][1:], rows[1][1:], strict=True):
+        np.testing.assert_allclose(
+            [float(x) if x else np.nan for x in a],
+            [float(x) if x else np.nan for x in b],
+            rtol=1e-4,
+            atol=1e-6,
+        )

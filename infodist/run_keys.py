@@ -1,0 +1,75 @@
+"""The one list of config keys that do not change what a run computes.
+
+Three things must agree on it, and all read it from here: the run directory's name (Hydra's
+``override_dirname`` through :func:`run_name`), the stage cache key (``infodist.cache``) and
+the resume check (``infodist.trainer``). A key listed here may differ between a run and its
+rerun: the rerun lands in the same directory, reuses the same cached stage and resumes.
+Dependency-free on purpose: the config resolvers import it before anything else.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+from typing import Any
+
+#: How a run is shown, logged, stored, threaded or collected, never which numbers it makes
+#: (collection paths give the same batches up to float rounding in the last bit of
+#: log-probs for odd shard sizes, and thread counts only reorder float sums:
+#: tests/test_rollout.py, tests/test_run_keys.py).
+RESULT_NEUTRAL_KEYS = (
+    "logger",
+    "progress",
+    "run_dir",
+    "cache_dir",
+    "checkpoint",
+    "torch_threads",
+    "num_workers",
+    "pipeline",
+    "fast_rollout",
+    "raw_fps_frames",
+    "eval.num_envs",
+    "hydra",
+)
+
+#: What a resume may change on top of that: train further, evaluate differently (the summary
+#: is recomputed), or be run as part of another curriculum stage.
+EXTENDABLE_KEYS = ("total_frames", "eval", "curriculum", "stage")
+
+#: Config-group choices already spelled out by the run directory's path.
+IN_RUN_PATH = ("method", "env", "seed")
+
+_OVERRIDE = re.compile(r",(?=[+~]*[\w.\-/]+(?:=|,|$))")  # a comma that starts an override
+
+
+def _bare(key: str) -> str:
+    return key.lstrip("+~")
+
+
+def is_result_neutral(key: str) -> bool:
+    """``key`` (a dotted config path, possibly a Hydra ``+``/``~`` override) is listed, or
+    lies under a listed key."""
+    key = _bare(key)
+    return any(key == k or key.startswith(f"{k}.") for k in RESULT_NEUTRAL_KEYS)
+
+
+def resume_comparable(container: Mapping[str, Any]) -> dict[str, Any]:
+    """The top-level entries of a resolved config that must match for a resume.
+
+    ``eval`` is extendable as a whole, so the nested ``eval.num_envs`` needs no special case.
+    """
+    skip = {k for k in RESULT_NEUTRAL_KEYS if "." not in k} | set(EXTENDABLE_KEYS)
+    return {k: v for k, v in container.items() if k not in skip}
+
+
+def run_name(override_dirname: str) -> str:
+    """Name of the output sub-directory: the command-line overrides that change the result and
+    are not already in the path (``method``, ``env``, ``seed``; ``total_frames`` is left out
+    so that training further resumes the same directory), or ``default``."""
+    kept = []
+    for item in _OVERRIDE.split(override_dirname) if override_dirname else []:
+        key = _bare(item.split("=", 1)[0])
+        if key in IN_RUN_PATH or key == "total_frames" or is_result_neutral(key):
+            continue
+        kept.append(item)
+    return ",".join(kept).replace("/", "_") or "default"
