@@ -27,7 +27,7 @@ import argparse
 import json
 import math
 import sys
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,6 +40,14 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from infodist.errors import InfodistError  # noqa: E402
+from infodist.scores import (  # noqa: E402
+    BOOTSTRAP_SEED,
+    CI_LEVEL,
+    N_RESAMPLES,
+    auc,
+    iqm,
+    stratified_bootstrap_ci,
+)
 
 SUMMARY_NAME = "summary.json"
 SOURCES_NAME = "sources.json"  # the curriculum's list of every source seed of a job
@@ -80,9 +88,6 @@ REWARD_QUALITY = (
     ("analysis/reward_visited_sign_agreement", "sign agreement (visited)"),
 )
 
-N_RESAMPLES = 2000
-BOOTSTRAP_SEED = 0
-CI_LEVEL = 0.95
 AGGREGATE_TARGET = "all"
 
 OUTPUT_NAMES = (
@@ -278,70 +283,6 @@ def stage_success(run: Run) -> float:
     """
     value = run.summary.get("final_success")
     return float(value) if value is not None else final_success(run)
-
-
-def auc(frames: Sequence[float], success: Sequence[float]) -> float:
-    """Trapezoid area under success(frames) over the frame span, so in [0, 1].
-
-    Normalising by the span makes runs with different budgets or eval schedules comparable:
-    it is the mean success over the evaluated part of training (one point: that point).
-    """
-    x, y = np.asarray(frames, float), np.asarray(success, float)
-    keep = ~(np.isnan(x) | np.isnan(y))
-    x, y = x[keep], y[keep]
-    if x.size == 0:
-        return math.nan
-    order = np.argsort(x, kind="stable")
-    x, y = x[order], y[order]
-    span = x[-1] - x[0]
-    if span <= 0:
-        return float(y.mean())
-    return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(x)) / span)
-
-
-def iqm(values: Sequence[float] | np.ndarray) -> float | np.ndarray:
-    """Interquartile mean along the last axis: mean of the middle 50% of the scores.
-
-    Agarwal et al. (2021): robust to outlier seeds like the median, yet uses half the data
-    so it is far less noisy with few seeds. Cuts ``int(0.25 n)`` scores at each end, exactly
-    as ``scipy.stats.trim_mean(x, 0.25)`` (used by rliable); for ``n < 4`` it is the mean.
-    """
-    scores = np.sort(np.asarray(values, float), axis=-1)
-    n = scores.shape[-1]
-    if n == 0:
-        return math.nan
-    cut = int(0.25 * n)
-    middle = scores[..., cut : n - cut].mean(axis=-1)
-    return float(middle) if middle.ndim == 0 else middle
-
-
-def stratified_bootstrap_ci(
-    scores_by_target: Mapping[str, Sequence[float]],
-    statistic: Callable[[np.ndarray], np.ndarray] = iqm,
-    n_resamples: int = N_RESAMPLES,
-    seed: int = BOOTSTRAP_SEED,
-    level: float = CI_LEVEL,
-) -> tuple[float, float]:
-    """Percentile CI of ``statistic`` over all scores, resampling seeds within each target.
-
-    Stratifying keeps every target in every resample (Agarwal et al. 2021, rliable's
-    ``StratifiedBootstrap``), so the interval reflects seed noise, not which tasks were
-    drawn. ``statistic`` gets a ``(n_resamples, n_scores)`` array and reduces the last axis.
-    A fixed ``seed`` makes the report reproducible.
-    """
-    strata = [np.asarray(s, float) for s in scores_by_target.values()]
-    strata = [s[~np.isnan(s)] for s in strata]
-    strata = [s for s in strata if s.size]
-    if not strata:
-        return math.nan, math.nan
-    rng = np.random.default_rng(seed)
-    resampled = np.concatenate(
-        [s[rng.integers(0, s.size, size=(n_resamples, s.size))] for s in strata], axis=1
-    )
-    stats = np.asarray(statistic(resampled), float)
-    tail = 100 * (1 - level) / 2
-    low, high = np.percentile(stats, [tail, 100 - tail])
-    return float(low), float(high)
 
 
 def transfer_scores(transfer: Iterable[Run]) -> pd.DataFrame:
