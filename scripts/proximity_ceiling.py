@@ -18,11 +18,22 @@ import numpy as np
 import torch
 
 from infodist.analysis.layouts import TRAIN_STREAM, state_graphs
-from infodist.analysis.reward_probe import score_ensemble
+from infodist.analysis.reward_probe import random_visits, score_ensemble
 from infodist.analysis.reward_quality import exact_proximity, summarize
 from infodist.envs.multiroom import STEPS_PER_ROOM
 from infodist.envs.registry import SPECS
 from infodist.proximity import ProximityEnsemble, ensemble_mse
+
+
+def on_shortest_path(graph) -> np.ndarray:
+    """The states of one shortest path from the start (what a demonstration holds)."""
+    mask = np.zeros(len(graph), bool)
+    i = 0
+    while not graph.terminal[i]:
+        mask[i] = True
+        i = int(graph.next_state[i][np.argmin(graph.dist[graph.next_state[i]])])
+    mask[i] = True
+    return mask
 
 
 def demo_data(args: argparse.Namespace, full: bool) -> tuple[torch.Tensor, torch.Tensor]:
@@ -59,11 +70,14 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--data",
-        choices=("exact", "oracle_demos", "teacher_demos"),
+        choices=("exact", "exact_visited", "oracle_demos", "teacher_demos"),
         default="exact",
-        help="exact: delta^d of every reachable state of --train-layouts layouts; *_demos: "
+        help="exact: delta^d of every reachable state of --train-layouts layouts; "
+        "exact_visited: the same labels, only on the states --episodes uniform-random "
+        "episodes per layout visit (the coverage a student's own data can have); *_demos: "
         "the discounted targets of --demos successful episodes (what InfODist pre-trains on)",
     )
+    parser.add_argument("--episodes", type=int, default=20, help="per layout, exact_visited")
     parser.add_argument("--demos", type=int, default=200)
     parser.add_argument("--teacher", default=None, help="checkpoint.pt for --data teacher_demos")
     parser.add_argument("--demo-actions", choices=("greedy", "sample"), default="greedy")
@@ -76,13 +90,20 @@ def main() -> None:
     start = time.perf_counter()
     train = state_graphs(
         args.env,
-        args.train_layouts if args.data == "exact" else args.test_layouts,
+        args.train_layouts if args.data.startswith("exact") else args.test_layouts,
         args.seed,
         TRAIN_STREAM,
     )
     test = state_graphs(args.env, args.test_layouts, args.seed)
-    if args.data == "exact":
+    if args.data in ("exact", "exact_visited"):
         keep = [~g.terminal | g.success for g in train]
+        if args.data == "exact_visited":
+            rng = np.random.default_rng(args.seed)
+            visits = random_visits(train, args.episodes, horizon, rng)
+            keep = [
+                k & ((v > 0) | g.success | on_shortest_path(g))
+                for g, k, v in zip(train, keep, visits, strict=True)
+            ]
         views = [(g.full_obs if full else g.obs)[k] for g, k in zip(train, keep, strict=True)]
         obs = torch.as_tensor(np.concatenate(views))
         labels = [exact_proximity(g, args.delta)[k] for g, k in zip(train, keep, strict=True)]

@@ -53,6 +53,25 @@ def score_ensemble(
 
 
 @torch.no_grad()
+def random_visits(
+    graphs: Sequence[StateGraph], episodes: int, horizon: int, rng: np.random.Generator
+) -> list[np.ndarray]:
+    """Per graph, how often uniform-random episodes from the start state act in each state."""
+    visits = []
+    for g in graphs:
+        count = np.zeros(len(g), np.int64)
+        for _ in range(episodes):
+            i = 0
+            for _ in range(horizon):
+                count[i] += 1
+                a = int(rng.integers(NUM_ACTIONS_MODELLED + 1))
+                i = g.next_state[i, a] if a < NUM_ACTIONS_MODELLED else i
+                if g.terminal[i]:
+                    break
+        visits.append(count)
+    return visits
+
+
 def policy_visits(
     model: torch.nn.Module,
     graphs: Sequence[StateGraph],

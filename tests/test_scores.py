@@ -1,0 +1,75 @@
+"""The report's statistics against hand computations and the brute-force bootstrap law."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from infodist.scores import auc, iqm, stratified_bootstrap_ci
+
+
+def test_iqm_by_hand():
+    assert iqm([1, 2, 3, 4, 5, 6, 7, 8]) == pytest.approx(4.5)  # mean of 3, 4, 5, 6
+    assert iqm([0.0, 0.0, 1.0, 100.0]) == pytest.approx(0.5)  # the outlier is cut
+    assert iqm([8, 1, 5, 2, 7, 3]) == pytest.approx((2 + 3 + 5 + 7) / 4)  # cut 1 each
+    assert iqm([0.2, 0.4, 0.9]) == pytest.approx(0.5)  # n < 4: plain mean
+    rows = iqm(np.array([[1, 2, 3, 4], [0, 0, 1, 100]]))
+    np.testing.assert_allclose(rows, [2.5, 0.5])
+
+
+def test_auc_by_hand():
+    assert auc([0, 10], [0.0, 1.0]) == pytest.approx(0.5)
+    # unsorted, with a missing evaluation: points (0, 0), (10, 1), (30, 1)
+    frames, success = [10, 30, 0, 20], [1.0, 1.0, 0.0, np.nan]
+    assert auc(frames, success) == pytest.approx((5 + 20) / 30)
+    assert auc([100], [0.3]) == pytest.approx(0.3)
+    assert np.isnan(auc([], []))
+
+
+def test_stratified_bootstrap_ci_contains_iqm_and_is_reproducible():
+    scores = {"a": [0.1, 0.4, 0.5], "b": [0.6, 0.7, 0.95], "c": [0.2, 0.3]}
+    pooled = [s for v in scores.values() for s in v]
+    low, high = stratified_bootstrap_ci(scores, seed=3)
+    assert low <= iqm(pooled) <= high
+    assert low < high
+    assert (low, high) == stratified_bootstrap_ci(scores, seed=3)
+    assert (low, high) != stratified_bootstrap_ci(scores, seed=4)
+    # one score per target: every resample is the same, the interval is that point
+    assert stratified_bootstrap_ci({"a": [0.2], "b": [0.4]}) == pytest.approx((0.3, 0.3))
+
+
+def exact_bootstrap(scores, statistic):
+    """Every stratified resample of ``scores`` with its probability: the brute-force law."""
+    strata = [np.asarray(v, float) for v in scores.values()]
+    choices = [itertools.product(range(len(s)), repeat=len(s)) for s in strata]
+    stats, weights = [], []
+    for picks in itertools.product(*[list(c) for c in choices]):
+        sample = np.concatenate([s[list(p)] for s, p in zip(strata, picks, strict=True)])
+        stats.append(float(statistic(sample)))
+        weights.append(np.prod([len(s) ** -len(s) for s in strata]))
+    return np.array(stats), np.array(weights)
+
+
+@pytest.mark.parametrize("level", [0.95, 0.8])
+def test_bootstrap_ci_matches_the_brute_force_quantiles(level):
+    """The interval's ends are the (1 -+ level) / 2 quantiles of the exact stratified bootstrap
+    law of the IQM (not of the mean, not at another level)."""
+    scores = {"a": [0.0, 0.1, 0.7, 0.75], "b": [0.2, 0.9, 1.0]}
+    stats, weights = exact_bootstrap(scores, iqm)
+    low, high = stratified_bootstrap_ci(scores, n_resamples=200_000, level=level)
+    tail = (1 - level) / 2
+    below_low, upto_low = weights[stats < low - 1e-9].sum(), weights[stats <= low + 1e-9].sum()
+    below_high, upto_high = weights[stats < high - 1e-9].sum(), weights[stats <= high + 1e-9].sum()
+    slack = 0.004  # Monte Carlo error of 200k resamples at these tails
+    assert below_low - slack <= tail <= upto_low + slack, (low, below_low, upto_low)
+    assert below_high - slack <= 1 - tail <= upto_high + slack, (high, below_high, upto_high)
+    mean_stats, _ = exact_bootstrap(scores, np.mean)
+    assert not np.allclose(np.sort(mean_stats), np.sort(stats)), "IQM and mean must differ here"
+    mean_low, mean_high = stratified_bootstrap_ci(
+        scores, statistic=lambda x: x.mean(-1), n_resamples=200_000, level=level
+    )
+    assert (mean_low, mean_high) != pytest.approx((low, high), abs=1e-3)
+    if level == 0.95:  # the report's default is this interval: 95%, of the IQM
+        assert stratified_bootstrap_ci(scores, n_resamples=200_000) == (low, high)
