@@ -7,7 +7,7 @@ TORCH_SPEC ?= torch==2.13.0
 STAMP := $(VENV)/.installed
 ARGS ?=
 
-.PHONY: setup train test test-slow lint bench reproduce-small clean
+.PHONY: setup train test test-slow lint bench reproduce-small mutation clean
 
 setup: $(STAMP)
 
@@ -42,6 +42,14 @@ bench: $(STAMP)
 ## The study at reduced budgets (hours on 2 cores; resumable): results/paper-small/.
 reproduce-small: $(STAMP)
 	PY=$(PY) bash scripts/reproduce_small.sh
+
+## Mutation testing (mutmut) of the formula and study-logic modules in pyproject's
+## [tool.mutmut]; ~1 h on 2 cores, resumable; not part of CI. Score: docs/testing.md.
+mutation: $(STAMP)
+	$(PY) -m pip install --quiet "mutmut>=3.10"
+	$(VENV)/bin/mutmut run --max-children 2 || true
+	$(VENV)/bin/mutmut results --all true > mutmut-results.txt || $(VENV)/bin/mutmut results > mutmut-results.txt
+	$(PY) scripts/mutation_score.py mutmut-results.txt
 
 clean:
 	rm -rf runs multirun outputs .pytest_cache

@@ -15,7 +15,8 @@ from filelock import FileLock
 from omegaconf import DictConfig, OmegaConf
 
 from infodist.checkpoint import preserved_rng
-from infodist.trainer import SUMMARY_NAME, Trainer, comparable_config
+from infodist.run_files import CHECKPOINT_NAME, SUMMARY_NAME
+from infodist.trainer import Trainer, comparable_config
 
 CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 #: The ``stage`` a cached run's summary.json reports (infodist.report reads it).
@@ -90,4 +91,4 @@ def cached_teacher(cfg: DictConfig, frames: int, env: DictConfig | None = None) 
     )
     if env is not None:
         OmegaConf.update(teacher_cfg, "env", env, merge=False)
-    return cached_stage(teacher_cfg, "teachers") / "checkpoint.pt"
+    return cached_stage(teacher_cfg, "teachers") / CHECKPOINT_NAME

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import pickle
 import random
 import zipfile
@@ -15,20 +14,12 @@ import numpy as np
 import torch
 
 from infodist.errors import CheckpointError
-
-CHECKPOINT_NAME = "checkpoint.pt"
+from infodist.run_files import atomic_write
 
 
 def atomic_torch_save(obj: Any, path: Path) -> None:
-    """Write to a temp file in the same directory, fsync, then rename over ``path``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with open(tmp, "wb") as handle:
-        torch.save(obj, handle)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
+    """``torch.save`` through the run directory's one atomic write."""
+    atomic_write(path, lambda handle: torch.save(obj, handle), binary=True)
 
 
 def load_checkpoint(path: str | Path) -> dict[str, Any]:

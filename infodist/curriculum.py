@@ -21,7 +21,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from infodist.cache import CONF_DIR, cached_stage, stage_dir, with_method
 from infodist.errors import InfodistError
-from infodist.trainer import SUMMARY_NAME, Trainer
+from infodist.run_files import CHECKPOINT_NAME, SOURCES_NAME, SUMMARY_NAME, atomic_write_text
+from infodist.trainer import Trainer
 
 
 def source_config(cfg: DictConfig, seed: int) -> DictConfig:
@@ -90,8 +91,8 @@ def run_curriculum(cfg: DictConfig) -> dict[str, Any]:
     if cfg.method.source_stage:
         sources = run_sources(cfg, train=cfg.stage in ("source", "all"))
         source = best_source(sources)
-        (run_dir / "sources.json").write_text(
-            json.dumps({"best": source, "all": sources}, indent=2)
+        atomic_write_text(
+            run_dir / SOURCES_NAME, json.dumps({"best": source, "all": sources}, indent=2)
         )
     if cfg.stage == "source":
         return {"stage": "source", "method": cfg.method.name, "best_source": source}
@@ -103,5 +104,5 @@ def run_curriculum(cfg: DictConfig) -> dict[str, Any]:
         "source_seed": source["seed"] if source else None,
         "source_success": source["final_success"] if source else None,
     }
-    init_from = str(Path(source["run_dir"]) / "checkpoint.pt") if source else None
+    init_from = str(Path(source["run_dir"]) / CHECKPOINT_NAME) if source else None
     return Trainer(transfer_config(cfg, init_from), summary_extra=extra).train()

@@ -10,7 +10,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-METRICS_NAME = "metrics.csv"
+from infodist.run_files import METRICS_NAME, atomic_write
 
 
 def sweep_group() -> str | None:
@@ -57,13 +57,13 @@ class MetricsCSV:
             csv.DictWriter(handle, fieldnames=self.columns).writerow(row)
 
     def _rewrite(self) -> None:
-        tmp = self.path.with_name(f".{self.path.name}.tmp")
-        with open(tmp, "w", newline="") as handle:
+        def write(handle) -> None:
             writer = csv.DictWriter(handle, fieldnames=self.columns)
             if self.columns:
                 writer.writeheader()
                 writer.writerows(self.rows)
-        os.replace(tmp, self.path)
+
+        atomic_write(self.path, write)
 
 
 class ExperimentLogger:

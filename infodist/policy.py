@@ -12,6 +12,7 @@ from torchrl.modules import ActorValueOperator
 
 from infodist.checkpoint import load_checkpoint
 from infodist.models import FEATURES_KEY, OBS_KEY, make_actor_critic
+from infodist.run_files import CHECKPOINT_NAME
 from infodist.vector_env import NUM_ACTIONS
 
 
@@ -48,5 +49,5 @@ def load_policy(path: str | Path) -> GreedyPolicy:
     """Load ``checkpoint.pt`` (or a run dir holding one) as a greedy policy."""
     path = Path(path)
     if path.is_dir():
-        path = path / "checkpoint.pt"
+        path = path / CHECKPOINT_NAME
     return GreedyPolicy(model_from_checkpoint(load_checkpoint(path)))

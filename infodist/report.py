@@ -40,6 +40,16 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from infodist.errors import InfodistError  # noqa: E402
+from infodist.run_files import (  # noqa: E402
+    CHECKPOINT_NAME,
+    ERANK,
+    EVAL_SUCCESS,
+    METRICS_NAME,
+    OFFPATH_VISITS,
+    SOURCES_NAME,
+    SRANK,
+    SUMMARY_NAME,
+)
 from infodist.scores import (  # noqa: E402
     BOOTSTRAP_SEED,
     CI_LEVEL,
@@ -49,9 +59,6 @@ from infodist.scores import (  # noqa: E402
     stratified_bootstrap_ci,
 )
 
-SUMMARY_NAME = "summary.json"
-SOURCES_NAME = "sources.json"  # the curriculum's list of every source seed of a job
-METRICS_NAME = "metrics.csv"
 REPORT_DIRNAME = "report"
 
 #: Fixed legend/colour order (colours C0, C1, ... of matplotlib's default cycle).
@@ -77,10 +84,7 @@ TARGET_ORDER = (
 SOURCE_ENV = "multiroom_n2"
 SOURCE_STAGES = ("source", "single")
 
-SUCCESS = "eval/success"
-VISITS = "analysis/offpath_visits_running"
-ERANK = "analysis/erank"
-SRANK = "analysis/srank"
+SUCCESS, VISITS, ERANK, SRANK = EVAL_SUCCESS, OFFPATH_VISITS, ERANK, SRANK
 REWARD_QUALITY = (
     ("analysis/reward_sign_agreement", "sign agreement"),
     ("analysis/reward_spearman", "Spearman with -d"),
@@ -699,7 +703,7 @@ def episode_gifs(runs: Sequence[Run], out: Path, episodes: int) -> list[Path]:
             best[key] = run
     written = []
     for (method, env), run in sorted(best.items()):
-        checkpoint = run.path / "checkpoint.pt"
+        checkpoint = run.path / CHECKPOINT_NAME
         if not checkpoint.exists():
             note(f"{method} on {env}: seed {run.seed} has no checkpoint.pt, skipping its GIF")
             continue

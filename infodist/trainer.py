@@ -23,7 +23,6 @@ from torchrl.collectors import Collector
 from torchrl.envs import Compose, Transform, TransformedEnv
 
 from infodist.checkpoint import (
-    CHECKPOINT_NAME,
     atomic_torch_save,
     load_checkpoint,
     rng_state,
@@ -38,6 +37,7 @@ from infodist.models import make_actor_critic
 from infodist.policy import GreedyPolicy
 from infodist.ppo import make_gae, make_minibatch_buffer, ppo_update
 from infodist.rollout import FastRollout, PipelinedRollout
+from infodist.run_files import CHECKPOINT_NAME, SUMMARY_NAME, atomic_write_text
 from infodist.run_keys import resume_comparable
 from infodist.vector_env import (
     FULL_GRID_KEY,
@@ -47,7 +47,6 @@ from infodist.vector_env import (
     random_action_rate,
 )
 
-SUMMARY_NAME = "summary.json"
 #: What a checkpoint must hold to resume a run (``batch_transforms`` may be absent: older
 #: checkpoints, stateless transforms).
 RESUME_STATE_KEYS = ("model", "loss", "optimizer", "hooks", "frames", "updates", "rng")
@@ -381,9 +380,7 @@ class Trainer:
                 "torch_threads": self.threads,
                 **self.summary_extra,
             }
-            tmp = summary_path.with_name(f".{SUMMARY_NAME}.tmp")
-            tmp.write_text(json.dumps(summary, indent=2))
-            os.replace(tmp, summary_path)
+            atomic_write_text(summary_path, json.dumps(summary, indent=2))
             logger.summary(summary)
             return summary
         finally:

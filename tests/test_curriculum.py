@@ -9,11 +9,12 @@ import pytest
 from omegaconf import OmegaConf
 
 from infodist.cache import cached_stage
-from infodist.checkpoint import CHECKPOINT_NAME, load_checkpoint
+from infodist.checkpoint import load_checkpoint
 from infodist.curriculum import best_source, run_curriculum, source_config
 from infodist.errors import InfodistError
 from infodist.evaluate import evaluate_greedy
 from infodist.policy import load_policy
+from infodist.run_files import CHECKPOINT_NAME
 from infodist.trainer import Trainer
 from tests.conftest import run_module
 

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 import torch
 
-from infodist.checkpoint import CHECKPOINT_NAME, load_checkpoint
+from infodist.checkpoint import load_checkpoint
 from infodist.config import compose
+from infodist.run_files import CHECKPOINT_NAME
 from infodist.trainer import Trainer
 from tests.conftest import TINY
 

@@ -9,7 +9,7 @@ import torch
 from hydra.utils import instantiate
 from tensordict import TensorDict
 
-from infodist.checkpoint import CHECKPOINT_NAME, load_checkpoint
+from infodist.checkpoint import load_checkpoint
 from infodist.config import compose
 from infodist.demonstrations import (
     OracleDemonstrator,
@@ -22,6 +22,7 @@ from infodist.envs import make_env
 from infodist.envs.oracle import shortest_actions
 from infodist.methods.infodist import InfODistHook
 from infodist.proximity import proximity_targets
+from infodist.run_files import CHECKPOINT_NAME
 from infodist.trainer import Trainer, make_method
 from tests.conftest import TINY
 from transforms.proximity import ProximityReward, UncertaintyPenalty

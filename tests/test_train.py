@@ -13,8 +13,9 @@ import numpy as np
 import pytest
 
 from infodist import load_policy
-from infodist.checkpoint import CHECKPOINT_NAME, load_checkpoint
+from infodist.checkpoint import load_checkpoint
 from infodist.errors import CheckpointError
+from infodist.run_files import CHECKPOINT_NAME
 from infodist.trainer import Trainer
 from tests.conftest import ROOT, run_module
 

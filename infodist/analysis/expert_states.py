@@ -8,6 +8,7 @@ import numpy as np
 import torch
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
+from infodist.checkpoint import atomic_torch_save
 from infodist.envs import make_env
 from infodist.evaluate import episode_seeds
 from infodist.policy import load_policy
@@ -49,7 +50,5 @@ def cached_expert_states(
     if path.exists():
         return torch.load(path)
     states = torch.from_numpy(collect_expert_states(checkpoint, env_name, count, full_obs=full_obs))
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save(states, tmp)
-    tmp.replace(path)
+    atomic_torch_save(states, path)
     return states

@@ -1,0 +1,44 @@
+"""The run-directory contract: the files a run writes, the metric keys others read, and the one
+atomic write every writer uses (a crash or kill leaves the old file or the new one, never half
+of either). Dependency-free, so the report can read runs anywhere they were copied to.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import IO, Any
+
+CHECKPOINT_NAME = "checkpoint.pt"  # model, optimiser, method state, RNG, counters
+METRICS_NAME = "metrics.csv"  # one row per PPO update
+SUMMARY_NAME = "summary.json"  # written last: a run with it is finished
+SOURCES_NAME = "sources.json"  # a transfer job's source seeds and the one it chose
+
+#: Metric keys (metrics.csv columns) read outside the code that logs them.
+EVAL_SUCCESS = "eval/success"
+EVAL_RETURN = "eval/return"
+EVAL_LENGTH = "eval/length"
+OFFPATH_VISITS = "analysis/offpath_visits_running"
+ERANK = "analysis/erank"
+SRANK = "analysis/srank"
+
+
+def atomic_write(path: str | Path, write: Callable[[IO[Any]], None], binary: bool = False) -> None:
+    """``write(handle)`` into a temp file beside ``path``, fsync, then rename over ``path``.
+
+    The temp name carries the pid, so two processes racing on one path cannot clobber each
+    other's half-written file; the rename is atomic on POSIX and Windows.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    with open(tmp, "wb" if binary else "w", **({} if binary else {"newline": ""})) as handle:
+        write(handle)
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(tmp, path)
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    atomic_write(path, lambda handle: handle.write(text))
