@@ -29,6 +29,8 @@ buffer_size: 100000       # student success / failure states kept (FIFO, each). 
                           # 100,000 keeps the early, broad failures, and the reward stays more
                           # informative: sign agreement 0.74 vs 0.63, Spearman 0.64 vs 0.57,
                           # greedy 0.9 at 75k vs 89k frames (M1, 3 seeds; results/infodist_reward)
+student_labels: episodes  # episodes (paper) | graph (fewest steps to the goal over all the
+                          # student's pooled transitions; full-grid proximity only)
 proximity_loss: paper     # paper (failures -> 0) | bootstrap (student transitions -> delta f(s'),
                           # an upper expectile; infodist.methods.infodist.PROXIMITY_LOSSES)
 expectile: 0.9            # tau of the bootstrap loss (0.5: plain regression)
@@ -82,6 +84,7 @@ hooks:
     quality_episodes: ${method.quality_episodes}
     quality_every_frames: ${eval.every_frames}
     proximity_loss: ${method.proximity_loss}
+    student_labels: ${method.student_labels}
     expectile: ${method.expectile}
 batch_transforms: []
 loss:

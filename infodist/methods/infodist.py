@@ -32,6 +32,7 @@ from infodist.demonstrations import (
 from infodist.envs import make_env
 from infodist.episodes import EpisodeSplitter
 from infodist.errors import ConfigError
+from infodist.experience_graph import ExperienceGraph
 from infodist.hooks import TrainContext, TrainingHook
 from infodist.models import OBS_KEY
 from infodist.proximity import (
@@ -66,6 +67,13 @@ PROXIMITY_OBS = ("policy", "full")
 #: paper's ``delta ** (T - (t + 1))``; ``hindsight`` counts the steps along the shortest route
 #: through the episode's own transitions (loops cut; ``infodist.proximity.hindsight_steps``).
 SUCCESS_LABELS = ("steps", "hindsight")
+
+#: How the student's own states are labelled (``method.student_labels``): ``episodes``: the
+#: paper's, per episode (a success's states by their steps to its goal, a failure's all 0);
+#: ``graph``: by the fewest steps to the goal along the transitions of *all* the student's
+#: episodes pooled (``infodist.experience_graph``; full-grid proximity only), 0 where none
+#: of them leads there.
+STUDENT_LABELS = ("episodes", "graph")
 
 #: What the student's unsuccessful states are regressed to (``method.proximity_loss``):
 #: ``paper``: 0 (the paper's loss; wrong for a time-out one step short of the goal);
@@ -123,6 +131,7 @@ class InfODistHook(TrainingHook):
         quality_every_frames: int = 20_480,
         proximity_loss: str = "paper",
         expectile: float = 0.9,
+        student_labels: str = "episodes",
     ) -> None:
         if demonstrator not in DEMONSTRATORS:
             raise ConfigError(
@@ -148,6 +157,22 @@ class InfODistHook(TrainingHook):
         if not 0.0 < expectile < 1.0:
             raise ConfigError(f"invalid value method.expectile={expectile!r}: must be in (0, 1)")
         self.proximity_loss, self.expectile = proximity_loss, float(expectile)
+        if student_labels not in STUDENT_LABELS:
+            raise ConfigError(
+                f"invalid value method.student_labels={student_labels!r}: must be one of "
+                f"{', '.join(STUDENT_LABELS)}"
+            )
+        if student_labels == "graph" and not (full_obs or proximity_obs == "full"):
+            raise ConfigError(
+                "method.student_labels=graph identifies states by their observation, which "
+                "needs the full grid: add method.proximity_obs=full (or use method=infodist_full)"
+            )
+        if student_labels == "graph" and proximity_loss != "paper":
+            raise ConfigError(
+                "method.student_labels=graph replaces the failure labels itself; use it with "
+                f"method.proximity_loss=paper, not {proximity_loss!r}"
+            )
+        self.student_labels = student_labels
         if proximity_obs not in PROXIMITY_OBS:
             raise ConfigError(
                 f"invalid value method.proximity_obs={proximity_obs!r}: must be one of "
@@ -179,8 +204,10 @@ class InfODistHook(TrainingHook):
             except ValueError as exc:
                 raise ConfigError(f"invalid proximity network: {exc}") from None
         self.optimizer = make_proximity_optimizer(self.ensemble, proximity_lr)
-        self.success_buffer = StateBuffer(buffer_size, obs_shape)
-        self.failure_buffer = StateBuffer(buffer_size, obs_shape)
+        graph = student_labels == "graph"
+        self.graph = ExperienceGraph(buffer_size, obs_shape) if graph else None
+        self.success_buffer = StateBuffer(1 if graph else buffer_size, obs_shape)
+        self.failure_buffer = StateBuffer(1 if graph else buffer_size, obs_shape)
         self.transitions = (
             TransitionBuffer(buffer_size, obs_shape) if proximity_loss == "bootstrap" else None
         )
@@ -232,14 +259,15 @@ class InfODistHook(TrainingHook):
 
     def on_collected(self, batch: TensorDictBase, ctx: TrainContext) -> dict[str, float]:
         self.add_episodes(batch)
+        successes, failures = self.student_counts()
         metrics: dict[str, float] = {
-            "proximity/success_buffer": len(self.success_buffer),
-            "proximity/failure_buffer": len(self.failure_buffer),
+            "proximity/success_buffer": successes,
+            "proximity/failure_buffer": failures,
         }
         if self.pretrain_loss is not None:
             metrics["proximity/pretrain_loss"] = self.pretrain_loss
             self.pretrain_loss = None
-        if len(self.failure_buffer) >= self.min_failures:
+        if failures >= self.min_failures:
             metrics.update(self.update_proximity())
         return metrics
 
@@ -286,6 +314,7 @@ class InfODistHook(TrainingHook):
             "success_buffer": self.success_buffer.state_dict(),
             "failure_buffer": self.failure_buffer.state_dict(),
             "transitions": None if self.transitions is None else self.transitions.state_dict(),
+            "graph": None if self.graph is None else self.graph.state_dict(),
             "normalizer": None if self.normalizer is None else self.normalizer.state_dict(),
         }
 
@@ -297,6 +326,8 @@ class InfODistHook(TrainingHook):
         self.failure_buffer.load_state_dict(state["failure_buffer"])
         if self.transitions is not None and state.get("transitions") is not None:
             self.transitions.load_state_dict(state["transitions"])
+        if self.graph is not None and state.get("graph") is not None:
+            self.graph.load_state_dict(state["graph"])
         if self.normalizer is not None and state["normalizer"] is not None:
             self.normalizer.load_state_dict(state["normalizer"])
         self._restored = True
@@ -365,6 +396,9 @@ class InfODistHook(TrainingHook):
         """Finished student episodes: successes with discounted targets, failures with 0."""
         for episode in self.splitter.split(batch):
             length = len(episode.states)
+            if self.graph is not None:
+                self.graph.add_episode(episode.states, episode.success)
+                continue
             if self.transitions is not None:
                 self.transitions.add_episode(episode.states, episode.success, episode.terminated)
             if episode.success and self.success_labels == "hindsight":
@@ -376,14 +410,28 @@ class InfODistHook(TrainingHook):
             else:
                 self.failure_buffer.add(episode.states, failure_targets(length))
 
+    def student_counts(self) -> tuple[int, int]:
+        """How many of the student's states carry a proximity target, and how many a 0."""
+        if self.graph is not None:
+            return self.graph.counts()
+        return len(self.success_buffer), len(self.failure_buffer)
+
+    def sample_student(self, count: int, success: bool) -> tuple[torch.Tensor, torch.Tensor]:
+        """``count`` of the student's states with their targets: from a success (or, with
+        graph labels, with an observed path to the goal) or from a failure (none)."""
+        if self.graph is not None:
+            return self.graph.sample(count, reached=success, delta=self.delta)
+        buffer = self.success_buffer if success else self.failure_buffer
+        return buffer.sample(count)
+
     def sample_success(self, count: int) -> tuple[torch.Tensor, torch.Tensor]:
         """Student successes and demonstrations mixed ``agent_success_fraction`` : rest.
 
         Demonstrations fill whatever the student's buffer cannot (all of it at first).
         """
         assert self.demos is not None and self.demo_targets is not None
-        from_agent = min(round(count * self.agent_success_fraction), len(self.success_buffer))
-        agent_obs, agent_targets = self.success_buffer.sample(from_agent)
+        from_agent = min(round(count * self.agent_success_fraction), self.student_counts()[0])
+        agent_obs, agent_targets = self.sample_student(from_agent, success=True)
         from_demos = count - len(agent_obs)
         if from_demos <= len(self.demo_targets):
             rows = torch.randperm(len(self.demo_targets))[:from_demos]
@@ -397,7 +445,7 @@ class InfODistHook(TrainingHook):
         if self.transitions is not None:
             return self.update_bootstrapped()
         success_obs, success_targets = self.sample_success(self.proximity_samples)
-        failure_obs, failure_targets_ = self.failure_buffer.sample(self.proximity_samples)
+        failure_obs, failure_targets_ = self.sample_student(self.proximity_samples, success=False)
         totals = {"loss": 0.0, "loss_success": 0.0, "loss_failure": 0.0}
         f_success, f_failure = [], []
         steps = 0
