@@ -95,6 +95,7 @@ def measure_ours(
     """The full training loop (collection, GAE, PPO epochs, method hooks) of ``method``."""
     import tempfile
 
+    from infodist.cache import prepare
     from infodist.config import compose
     from infodist.trainer import Trainer
 
@@ -114,7 +115,7 @@ def measure_ours(
                 *extra,
             ]
         )
-        trainer = Trainer(cfg)
+        trainer = Trainer(prepare(cfg))
         trainer.train()
         import csv
 

@@ -1,12 +1,19 @@
-"""Content-addressed cache of finished training stages, shared between jobs.
+"""The stage layer: a content-addressed cache of finished training stages, shared between
+jobs, and the hand-over of what a method or analysis declares it needs.
 
 A stage is identified by the parts of its config that change its result; concurrent jobs
 (a Hydra sweep over six targets) take a file lock, so each source run or teacher is
 trained once, and a job killed mid-stage leaves a resumable checkpoint for the next one.
+
+``prepare(cfg)`` produces a config's declared artefacts *before* its ``Trainer`` exists (a
+method's ``needs:`` block, e.g. InfODist's teacher or JSRL's guide, and the feature-rank
+expert) and fills their paths into the config, so no method or analysis builds a trainer
+or reaches into the cache, and no ``Trainer`` is built inside another's construction.
 """
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 from pathlib import Path
@@ -15,6 +22,7 @@ from filelock import FileLock
 from omegaconf import DictConfig, OmegaConf
 
 from infodist.checkpoint import preserved_rng
+from infodist.errors import ConfigError
 from infodist.run_files import CHECKPOINT_NAME, SUMMARY_NAME
 from infodist.trainer import Trainer, comparable_config
 
@@ -66,8 +74,53 @@ def cached_stage(cfg: DictConfig, kind: str) -> Path:
             stage_cfg = OmegaConf.merge(cfg, {"run_dir": str(run_dir), "progress": False})
             with preserved_rng():
                 extra = {"stage": STAGE_OF_KIND.get(kind, kind)}
-                Trainer(stage_cfg, summary_extra=extra).train()
+                Trainer(prepare(stage_cfg), summary_extra=extra).train()
     return run_dir
+
+
+def prepare(cfg: DictConfig) -> DictConfig:
+    """``cfg`` with every artefact it declares produced (cached) and its path filled in.
+
+    A method's ``needs`` block names, per artefact, the frames to train it for, the method
+    key its checkpoint path goes to when that key is null (``into``) and the method settings
+    under which it is not needed (``unless``); ``analysis.feature_rank_every`` needs the
+    vanilla-RL expert (``analysis.expert_checkpoint``). The global RNG streams are restored
+    after each production, so a run is the same whether its artefacts were cached.
+    """
+    cfg = copy.deepcopy(cfg)
+    for name, need in (cfg.method.get("needs") or {}).items():
+        if name != "teacher":
+            raise ConfigError(
+                f"method {cfg.method.name!r} needs {name!r}, which the stage layer cannot "
+                "produce (it makes: teacher)"
+            )
+        unless = need.get("unless") or {}
+        if any(cfg.method.get(key) == value for key, value in unless.items()):
+            continue
+        if cfg.method.get(need.into) is None:
+            path = cached_teacher(cfg, int(need.frames))
+            OmegaConf.update(cfg, f"method.{need.into}", str(path))
+    if cfg.analysis.feature_rank_every and not cfg.analysis.get("expert_checkpoint"):
+        with preserved_rng():
+            expert = cached_stage(expert_config(cfg), "teachers")
+        OmegaConf.update(cfg, "analysis.expert_checkpoint", str(expert / CHECKPOINT_NAME))
+    return cfg
+
+
+def expert_config(cfg: DictConfig) -> DictConfig:
+    """The vanilla-RL expert's stage: sparse PPO on ``analysis.expert_env``, analysis off."""
+    env = OmegaConf.load(CONF_DIR / "env" / f"{cfg.analysis.expert_env}.yaml")
+    env.full_obs = cfg.env.full_obs
+    expert = with_method(
+        cfg,
+        "sparse",
+        seed=int(cfg.analysis.expert_seed),
+        total_frames=int(cfg.analysis.expert_frames),
+        init_from=None,
+        analysis={"visitation": False, "feature_rank_every": 0, "expert_checkpoint": None},
+    )
+    OmegaConf.update(expert, "env", env, merge=False)
+    return expert
 
 
 def with_method(cfg: DictConfig, method: str, **overrides) -> DictConfig:
@@ -87,7 +140,7 @@ def cached_teacher(cfg: DictConfig, frames: int, env: DictConfig | None = None) 
         "sparse",
         total_frames=int(frames),
         init_from=None,
-        analysis={"visitation": False, "feature_rank_every": 0},
+        analysis={"visitation": False, "feature_rank_every": 0, "expert_checkpoint": None},
     )
     if env is not None:
         OmegaConf.update(teacher_cfg, "env", env, merge=False)

@@ -38,6 +38,7 @@ class AnalysisConfig:
     expert_env: str = "multiroom_n2"  # the vanilla-RL expert (sparse PPO) providing them
     expert_frames: int = 200_000
     expert_seed: int = 0  # one expert for every method and seed: same inputs for all
+    expert_checkpoint: str | None = None  # filled by the stage layer (infodist.cache.prepare)
 
 
 @dataclass

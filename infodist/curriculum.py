@@ -19,7 +19,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from infodist.cache import CONF_DIR, cached_stage, stage_dir, with_method
+from infodist.cache import CONF_DIR, cached_stage, prepare, stage_dir, with_method
 from infodist.errors import InfodistError
 from infodist.run_files import CHECKPOINT_NAME, SOURCES_NAME, SUMMARY_NAME, atomic_write_text
 from infodist.trainer import Trainer
@@ -84,7 +84,7 @@ def transfer_config(cfg: DictConfig, init_from: str | None) -> DictConfig:
 
 def run_curriculum(cfg: DictConfig) -> dict[str, Any]:
     if cfg.env.name == cfg.curriculum.source:
-        return Trainer(cfg).train()
+        return Trainer(prepare(cfg)).train()
     run_dir = Path(cfg.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     source: dict[str, Any] | None = None
@@ -105,4 +105,4 @@ def run_curriculum(cfg: DictConfig) -> dict[str, Any]:
         "source_success": source["final_success"] if source else None,
     }
     init_from = str(Path(source["run_dir"]) / CHECKPOINT_NAME) if source else None
-    return Trainer(transfer_config(cfg, init_from), summary_extra=extra).train()
+    return Trainer(prepare(transfer_config(cfg, init_from)), summary_extra=extra).train()

@@ -18,6 +18,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from infodist.cache import prepare
 from infodist.config import compose
 from infodist.trainer import Trainer
 
@@ -34,7 +35,7 @@ def main(overrides: list[str]) -> None:
                 *overrides,
             ]
         )
-        trainer = Trainer(cfg)
+        trainer = Trainer(prepare(cfg))
         profiler = cProfile.Profile()
         profiler.enable()
         summary = trainer.train()

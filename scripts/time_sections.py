@@ -23,6 +23,7 @@ from typing import Any
 
 import torch
 
+from infodist.cache import prepare
 from infodist.config import compose
 from infodist.ppo import make_minibatch_buffer, ppo_update
 from infodist.trainer import Trainer, trainable_frames
@@ -94,7 +95,7 @@ def main() -> None:
             ]
         )
         torch.set_num_threads(cfg.torch_threads or 1)
-        trainer = Trainer(cfg)
+        trainer = Trainer(prepare(cfg))
         collector = trainer.make_collector()
         totals: dict[str, float] = defaultdict(float)
         if hasattr(collector, "env"):

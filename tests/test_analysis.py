@@ -87,10 +87,11 @@ def test_analysis_hooks_only_observe(make_cfg, tmp_path):
     of the training run itself."""
     import csv
 
+    from infodist.cache import prepare
     from infodist.trainer import Trainer
 
     def metrics(run_dir, *overrides):
-        Trainer(make_cfg("total_frames=512", *overrides, run_dir=run_dir)).train()
+        Trainer(prepare(make_cfg("total_frames=512", *overrides, run_dir=run_dir))).train()
         with open(run_dir / "metrics.csv", newline="") as handle:
             return [
                 {k: v for k, v in row.items() if not k.startswith(("time/", "analysis/"))}

@@ -10,7 +10,9 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torchrl.envs import TransformedEnv
 
+from infodist.cache import prepare
 from infodist.config import compose
+from infodist.errors import ConfigError
 from infodist.hooks import TRAIN_MASK_KEY, TrainingHook
 from infodist.models import make_actor_critic
 from infodist.trainer import Trainer, trainable_frames
@@ -141,9 +143,11 @@ def test_cached_guide_is_trained_once_and_leaves_the_run_reproducible(make_cfg, 
     cfg = lambda name: make_cfg(  # noqa: E731
         "method=explore", "method.guide_frames=256", f"cache_dir={cache}", run_dir=tmp_path / name
     )
-    Trainer(cfg("a")).train()  # trains the sparse teacher in the cache
+    prepared = prepare(cfg("a"))  # the stage layer trains the sparse teacher in the cache
     assert len(list((cache / "teachers").iterdir())) == 1
-    Trainer(cfg("b")).train()  # reuses it
+    assert prepared.method.guide == str(next((cache / "teachers").iterdir()) / "checkpoint.pt")
+    Trainer(prepared).train()
+    Trainer(prepare(cfg("b"))).train()  # reuses it
     assert len(list((cache / "teachers").iterdir())) == 1
     rows = [
         [
@@ -201,3 +205,13 @@ def test_guide_acts_greedily_even_while_the_collector_samples():
     assert guided.sum() >= 20
     assert torch.equal(executed[guided], greedy)
     env.close()
+
+
+def test_without_the_stage_layer_a_missing_guide_is_a_clear_error(make_cfg):
+    trainer = None
+    with pytest.raises(ConfigError, match="method.guide is unset"):
+        trainer = Trainer(make_cfg("method=explore"))
+        trainer.train()
+    # plain PPO (max_horizon=0) needs no guide, so the stage layer trains none
+    cfg = make_cfg("method=explore", "method.max_horizon=0", "cache_dir=/nonexistent/cache")
+    assert prepare(cfg).method.guide is None

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from infodist.cache import prepare
 from infodist.config import compose
 from infodist.trainer import Trainer
 
@@ -29,4 +30,4 @@ def test_every_method_solves_the_two_room_task(tmp_path, method):
             f"cache_dir={tmp_path / 'cache'}",
         ]
     )
-    assert Trainer(cfg).train()["final_success"] >= 0.9
+    assert Trainer(prepare(cfg)).train()["final_success"] >= 0.9

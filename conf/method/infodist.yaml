@@ -13,6 +13,11 @@ demonstrator: teacher     # teacher | oracle (the exact BFS planner's shortest p
 demo_actions: greedy      # teacher's argmax (greedy) or sampled (sample) actions
 demo_count: 200           # successful episodes kept as expert data
 demo_max_episodes: null   # give up after this many attempts (null: 10 x demo_count)
+needs:                    # produced by the stage layer (infodist.cache.prepare) before training
+  teacher:
+    frames: ${method.teacher_frames}
+    into: teacher         # the method key its checkpoint path fills, when null
+    unless: {demonstrator: oracle}
 
 # -- proximity ensemble --------------------------------------------------------------------------
 delta: 0.95               # target of a state T-(t+1) steps before the goal: delta ** (T-(t+1))
@@ -58,7 +63,6 @@ hooks:
     seed: ${seed}
     gamma: ${gamma}
     teacher: ${method.teacher}
-    teacher_frames: ${method.teacher_frames}
     demonstrator: ${method.demonstrator}
     demo_actions: ${method.demo_actions}
     demo_count: ${method.demo_count}

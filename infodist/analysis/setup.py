@@ -2,27 +2,10 @@
 
 from __future__ import annotations
 
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
+from infodist.errors import ConfigError
 from infodist.hooks import TrainingHook
-
-
-def expert_config(cfg: DictConfig) -> DictConfig:
-    """The vanilla-RL expert's stage: sparse PPO on ``analysis.expert_env``, analysis off."""
-    from infodist.cache import CONF_DIR, with_method
-
-    env = OmegaConf.load(CONF_DIR / "env" / f"{cfg.analysis.expert_env}.yaml")
-    env.full_obs = cfg.env.full_obs
-    expert = with_method(
-        cfg,
-        "sparse",
-        seed=int(cfg.analysis.expert_seed),
-        total_frames=int(cfg.analysis.expert_frames),
-        init_from=None,
-        analysis={"visitation": False, "feature_rank_every": 0},
-    )
-    OmegaConf.update(expert, "env", env, merge=False)
-    return expert
 
 
 def analysis_hooks(cfg: DictConfig) -> list[TrainingHook]:
@@ -33,13 +16,17 @@ def analysis_hooks(cfg: DictConfig) -> list[TrainingHook]:
         hooks.append(VisitationHook())
     if cfg.analysis.feature_rank_every:
         from infodist.analysis.expert_states import cached_expert_states
-        from infodist.cache import cached_stage
         from infodist.checkpoint import preserved_rng
 
+        if not cfg.analysis.get("expert_checkpoint"):
+            raise ConfigError(
+                "analysis.feature_rank_every needs the vanilla-RL expert: pass "
+                "analysis.expert_checkpoint=PATH, or let the stage layer produce it "
+                "(infodist.cache.prepare, which python -m infodist.train runs)"
+            )
         with preserved_rng():  # loading the expert builds (and seeds) a network
-            expert_dir = cached_stage(expert_config(cfg), "teachers")
             states = cached_expert_states(
-                expert_dir / "checkpoint.pt",
+                cfg.analysis.expert_checkpoint,
                 cfg.analysis.expert_env,
                 cfg.analysis.feature_rank_states,
                 full_obs=cfg.env.full_obs,

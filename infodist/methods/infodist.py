@@ -103,7 +103,6 @@ class InfODistHook(TrainingHook):
         full_obs: bool = False,
         seed: int = 0,
         teacher: str | None = None,
-        teacher_frames: int = 200_000,
         demonstrator: str = "teacher",
         demo_actions: str = "greedy",
         demo_count: int = 200,
@@ -180,7 +179,7 @@ class InfODistHook(TrainingHook):
             )
         proximity_targets(1, delta)  # validates delta
         self.env_name, self.full_obs, self.seed = env_name, full_obs, int(seed)
-        self.teacher, self.teacher_frames = teacher, int(teacher_frames)
+        self.teacher = teacher
         self.demonstrator, self.demo_actions = demonstrator, demo_actions
         self.demo_count, self.demo_max_episodes = int(demo_count), demo_max_episodes
         self.delta, self.lam = float(delta), float(lam)
@@ -333,12 +332,14 @@ class InfODistHook(TrainingHook):
         self._restored = True
 
     # -- expert data --------------------------------------------------------------------------
-    def _teacher_checkpoint(self, ctx: TrainContext) -> Path:
-        if self.teacher:
-            return Path(self.teacher)
-        from infodist.cache import cached_teacher  # imports the trainer: only when needed
-
-        return cached_teacher(ctx.cfg, self.teacher_frames)
+    def _teacher_checkpoint(self) -> Path:
+        if not self.teacher:
+            raise ConfigError(
+                "method.teacher is unset: pass method.teacher=PATH to a checkpoint.pt, or let "
+                "the stage layer train and cache one (infodist.cache.prepare, which python -m "
+                "infodist.train runs; method.needs.teacher)"
+            )
+        return Path(self.teacher)
 
     def _load_demonstrations(self, ctx: TrainContext) -> TensorDict:
         """Cached next to the teacher checkpoint (or under ``cache_dir/demos`` for the oracle)."""
@@ -346,7 +347,7 @@ class InfODistHook(TrainingHook):
             directory = Path(ctx.cfg.cache_dir) / "demos"
             source = OracleDemonstrator()
         else:
-            checkpoint = self._teacher_checkpoint(ctx)
+            checkpoint = self._teacher_checkpoint()
             directory = checkpoint.parent
             source = TeacherDemonstrator(checkpoint, self.demo_actions, seed=self.seed)
         path = demonstrations_path(

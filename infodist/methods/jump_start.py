@@ -1,9 +1,10 @@
 """JSRL ("Explore"): the hook that gives the training env its guide roll-in.
 
 The guide is a trained M1 policy: ``method.guide=PATH`` to a ``checkpoint.pt``, or, when
-unset, the plain-PPO ("sparse") agent of this seed that ``cached_teacher`` trains once and
-shares. Guide steps carry ``train_mask`` False, so PPO never sees them (GAE still runs over
-whole trajectories; a learner step's advantage only looks at later, learner, steps).
+unset, the plain-PPO ("sparse") agent of this seed that the stage layer
+(``infodist.cache.prepare``, from the method's ``needs`` block) trains once and shares.
+Guide steps carry ``train_mask`` False, so PPO never sees them (GAE still runs over whole
+trajectories; a learner step's advantage only looks at later, learner, steps).
 """
 
 from __future__ import annotations
@@ -14,34 +15,35 @@ from typing import Any
 from tensordict import TensorDictBase
 from torchrl.envs import Transform
 
-from infodist.cache import cached_teacher
 from infodist.checkpoint import load_checkpoint
+from infodist.errors import ConfigError
 from infodist.hooks import TRAIN_MASK_KEY, TrainContext, TrainingHook
 from infodist.policy import model_from_checkpoint
 from transforms.jump_start import GUIDE_STEP_KEY, JumpStartRollIn
 
 
-def guide_checkpoint(ctx: TrainContext, guide: str | None, guide_frames: int) -> Path:
-    """``guide`` if given, else the cached sparse teacher (global RNG streams untouched)."""
-    if guide:
-        return Path(guide)
-    return cached_teacher(ctx.cfg, guide_frames)
+def guide_checkpoint(guide: str | None) -> Path:
+    """The guide's checkpoint (the stage layer fills ``method.guide`` when it is null)."""
+    if not guide:
+        raise ConfigError(
+            "method.guide is unset: pass method.guide=PATH to a checkpoint.pt, or let the "
+            "stage layer train and cache one (infodist.cache.prepare, which python -m "
+            "infodist.train runs; method.needs.teacher)"
+        )
+    return Path(guide)
 
 
 class JumpStart(TrainingHook):
     """Adds ``JumpStartRollIn`` to the training env and masks its guide steps out of PPO."""
 
-    def __init__(
-        self, max_horizon: int = 10, guide: str | None = None, guide_frames: int = 200_000
-    ) -> None:
+    def __init__(self, max_horizon: int = 10, guide: str | None = None) -> None:
         self.roll_in = JumpStartRollIn(max_horizon)
         self.guide = guide
-        self.guide_frames = int(guide_frames)
 
     def setup(self, ctx: TrainContext) -> None:
         if self.roll_in.max_horizon == 0:
             return  # h = 0 throughout: plain PPO, no guide needed
-        path = guide_checkpoint(ctx, self.guide, self.guide_frames)
+        path = guide_checkpoint(self.guide)
         guide = model_from_checkpoint(load_checkpoint(path)).get_policy_operator()
         guide.requires_grad_(False)
         self.roll_in.guide = guide

@@ -1,0 +1,74 @@
+"""Artefacts flow one way: the import graph (module-level and function-level imports alike)
+has no cycle, and methods, analyses, transforms and losses never reach the trainer or the
+stage layer (docs/architecture.md)."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+from tests.conftest import ROOT
+
+PACKAGES = ("infodist", "transforms", "losses")
+#: What the loop's components may not import: the loop itself and the layers above it.
+UPWARD = ("infodist.trainer", "infodist.cache", "infodist.curriculum", "infodist.train")
+COMPONENTS = ("infodist.methods", "infodist.analysis", "transforms", "losses")
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def first_party_imports(path: Path, modules: set[str]) -> set[str]:
+    """Every first-party module ``path`` imports, anywhere in the file."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names = [node.module] + [f"{node.module}.{alias.name}" for alias in node.names]
+        else:
+            continue
+        found.update(name for name in names if name in modules)
+    return found
+
+
+def import_graph() -> dict[str, set[str]]:
+    files = [p for package in PACKAGES for p in (ROOT / package).rglob("*.py")]
+    modules = {module_name(p) for p in files}
+    return {module_name(p): first_party_imports(p, modules) - {module_name(p)} for p in files}
+
+
+def test_components_never_import_the_loop_or_the_stage_layer():
+    offending = {
+        module: sorted(i for i in imports if i in UPWARD)
+        for module, imports in import_graph().items()
+        if module.startswith(COMPONENTS)
+    }
+    assert {m: i for m, i in offending.items() if i} == {}
+
+
+def test_the_import_graph_has_no_cycle():
+    graph = import_graph()
+    # a package's __init__ re-exporting its modules is not a dependency of those modules
+    state: dict[str, int] = {}
+    cycle: list[str] = []
+
+    def visit(node: str, stack: list[str]) -> bool:
+        state[node] = 1
+        for nxt in sorted(graph.get(node, ())):
+            if nxt.startswith(f"{node}.") or node.startswith(f"{nxt}.") and nxt in PACKAGES:
+                continue
+            if state.get(nxt) == 1:
+                cycle.extend([*stack[stack.index(nxt) :], nxt] if nxt in stack else [node, nxt])
+                return True
+            if state.get(nxt) is None and visit(nxt, [*stack, nxt]):
+                return True
+        state[node] = 2
+        return False
+
+    for module in sorted(graph):
+        if state.get(module) is None and visit(module, [module]):
+            break
+    assert not cycle, " -> ".join(cycle)
