@@ -47,8 +47,8 @@ def distillation_loss(
     teacher_value: torch.Tensor,
     student: Categorical,
     student_value: torch.Tensor,
-    policy_coef: float = 1.0,
-    value_coef: float = 0.5,
+    policy_coef: float,
+    value_coef: float,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """ITER's regulariser, before the ``alpha`` weight:
 
@@ -80,8 +80,8 @@ class ITERLoss(LossModule):
         self,
         model: ActorValueOperator,
         ppo: PPOConfig,
-        policy_coef: float = 1.0,
-        value_coef: float = 0.5,
+        policy_coef: float,
+        value_coef: float,
     ) -> None:
         super().__init__()
         self.teacher_model = model

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 from tensordict import TensorDict
 
@@ -77,3 +78,13 @@ def test_trains_on_the_noisy_reward(make_cfg):
 def test_runs_end_to_end_and_resumes(make_cfg, tmp_path):
     run_dir = tmp_path / "run"
     train_then_resume(make_cfg, run_dir, "method=dense")
+
+
+def test_noise_is_std_times_the_seeded_generators_standard_normals():
+    td = zero_rewards()
+    td.get(REWARD_KEY)[0, 3] = 1.0
+    noisy = GaussianRewardNoise(0.3, seed=7)(td.clone()).get(REWARD_KEY)
+    draws = torch.randn(noisy.shape, generator=torch.Generator().manual_seed(7))
+    torch.testing.assert_close(noisy, td.get(REWARD_KEY) + 0.3 * draws)
+    with pytest.raises(ValueError, match="std=-0.1"):
+        GaussianRewardNoise(-0.1)

@@ -48,6 +48,8 @@ def test_run_name_keeps_only_what_changes_the_result():
     assert run_name("eval.episodes=50,eval.num_envs=5") == "eval.episodes=50"
     assert run_name("+analysis.visitation=true,~logger") == "+analysis.visitation=true"
     assert run_name("method.teacher=/a/b.pt") == "method.teacher=_a_b.pt"
+    assert run_name("lr=0.0003,method.lam=0,progress=off") == "lr=0.0003,method.lam=0"
+    assert run_name("seed=1,progress=off") == "default"
 
 
 def test_every_listed_key_is_neutral_and_nothing_else():
