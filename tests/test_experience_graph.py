@@ -108,3 +108,20 @@ def test_bootstrap_targets_and_expectile_loss():
 def test_bad_label_settings_are_clear_config_errors(kwargs, message):
     with pytest.raises(ConfigError, match=message):
         InfODistHook("multiroom_n1", **kwargs)
+
+
+def test_state_buffer_is_a_fifo_of_the_last_capacity_states():
+    from infodist.state_buffer import StateBuffer
+
+    with pytest.raises(ValueError, match="capacity must be positive, got 0"):
+        StateBuffer(0, (1,))
+    buffer = StateBuffer(3, (1,))
+    assert len(buffer) == 0 and len(buffer.sample(5)[0]) == 0
+    buffer.add(states(0, 1), torch.tensor([0.5, 0.6]))
+    buffer.add(states(2, 3, 4), torch.tensor([0.7, 0.8, 0.9]))  # 0 and 1 fall out
+    assert len(buffer) == 3
+    assert buffer.obs.ravel().tolist() == [3, 4, 2] and buffer.obs.dtype == torch.uint8
+    torch.testing.assert_close(buffer.targets, torch.tensor([0.8, 0.9, 0.7]))
+    one = StateBuffer(1, (1,))
+    one.add(states(7, 8), torch.tensor([0.1, 0.2]))
+    assert one.obs.ravel().tolist() == [8] and len(one) == 1

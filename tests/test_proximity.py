@@ -368,3 +368,19 @@ def test_hindsight_steps_cut_the_episodes_loops():
     straight = torch.arange(4, dtype=torch.uint8).reshape(4, 1, 1, 1)
     assert torch.allclose(hindsight_targets(straight, 0.9), proximity_targets(4, 0.9))
     assert plain[0] < hindsight_targets(states, 0.9)[0]
+
+
+def test_hindsight_steps_on_full_observations_and_bad_deltas():
+    """States are whole [H, W, C] observations: equal ones are one node, however shaped."""
+    from infodist.proximity import hindsight_steps, hindsight_targets
+
+    a, b, c, goal = (torch.full((2, 2, 3), v, dtype=torch.uint8) for v in (1, 2, 3, 9))
+    b2 = b.clone()
+    b2[0, 0, 0] = 5  # differs in one cell: another state
+    episode = torch.stack([a, b, c, b, goal])  # a loop through b
+    assert hindsight_steps(episode).tolist() == [2.0, 1.0, 2.0, 1.0, 0.0]
+    assert hindsight_steps(torch.stack([a, b2, goal])).tolist() == [2.0, 1.0, 0.0]
+    assert hindsight_steps(episode).dtype == torch.float32
+    for delta in (0.0, 1.0, 1.5):
+        with pytest.raises(ValueError, match=r"delta must lie in \(0, 1\)"):
+            hindsight_targets(episode, delta)
