@@ -325,3 +325,22 @@ def test_logged_reward_quality_is_the_probes_score_of_the_ensemble(tmp_path, tea
     expected = probe.measure(hook.ensemble, hook.lam, hook.goal_proximity)
     for key in ("sign_agreement", "spearman", "argmax_optimal", "f_sign_agreement"):
         assert float(row[f"analysis/reward_{key}"]) == pytest.approx(expected[key], abs=1e-9), key
+
+
+def test_checkpoint_holds_the_ensemble_once_and_older_checkpoints_resume(tmp_path, teacher):
+    from infodist.checkpoint import atomic_torch_save
+
+    run_dir = tmp_path / "run"
+    overrides = (f"method.teacher={teacher}", *SMALL, "method.min_failures=16")
+    Trainer(infodist_cfg(run_dir, *overrides)).train()
+    state = load_checkpoint(run_dir / CHECKPOINT_NAME)
+    assert all(not any(k.startswith("ensemble.") for k in t) for t in state["batch_transforms"])
+    assert state["hooks"][0]["ensemble"], "the hook saves the ensemble"
+    # the format before: each reward transform carried the ensemble's weights too
+    legacy = {f"ensemble.{k}": v for k, v in state["hooks"][0]["ensemble"].items()}
+    reward, penalty, *rest = state["batch_transforms"]  # then the return normaliser
+    state["batch_transforms"] = [{**reward, **legacy}, {**penalty, **legacy}, *rest]
+    atomic_torch_save(state, run_dir / CHECKPOINT_NAME)
+    resumed = Trainer(infodist_cfg(run_dir, *overrides, "total_frames=512"))
+    assert resumed.resumed
+    assert resumed.train()["frames"] == 512

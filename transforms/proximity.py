@@ -98,9 +98,21 @@ class _EnsembleReward(Transform):
         out_keys: list[NestedKey] | None = None,
     ) -> None:
         super().__init__(in_keys=[observation_key], out_keys=[reward_key, *(out_keys or [])])
-        self.ensemble = ensemble
+        # Held, not owned: the method's hook trains, saves and restores the ensemble, so it
+        # is not a submodule here and a checkpoint holds its weights once.
+        self._held = [ensemble]
         self.observation_key = observation_key
         self.reward_key = reward_key
+
+    @property
+    def ensemble(self) -> ProximityEnsemble:
+        return self._held[0]
+
+    def load_state_dict(self, state_dict, strict: bool = True, assign: bool = False):
+        """Checkpoints written before the ensemble was held unowned carry its weights here
+        too; the hook restores them, so they are dropped."""
+        kept = {k: v for k, v in state_dict.items() if not k.startswith("ensemble.")}
+        return super().load_state_dict(kept, strict=strict, assign=assign)
 
     @torch.no_grad()
     def _predictions(self, obs: torch.Tensor) -> torch.Tensor:
