@@ -88,6 +88,44 @@ def reference_gae(values, next_values, reward, done, terminated, gamma, lmbda):
     return advantage, advantage + values
 
 
+def collected_batch(envs: int, steps: int, ends: dict[tuple[int, int], str], seed: int = 1):
+    """A batch shaped as collected: ``s'_t`` is ``s_{t+1}`` except at the last step and where
+    an episode ended (``ends[(env, t)]`` = ``"terminated"`` or ``"truncated"``: its own last
+    observation, then a reset one). Returns the batch and its [envs, steps] tensors."""
+    g = torch.Generator().manual_seed(seed)
+    obs = torch.randint(0, 11, (envs, steps + 1, 7, 7, 3), generator=g, dtype=torch.uint8)
+    next_obs, obs = obs[:, 1:].clone(), obs[:, :-1]
+    reward = torch.rand(envs, steps, generator=g)
+    terminated = torch.zeros(envs, steps, dtype=torch.bool)
+    done = torch.zeros(envs, steps, dtype=torch.bool)
+    for (env, t), kind in ends.items():
+        done[env, t] = True
+        terminated[env, t] = kind == "terminated"
+    next_obs[done] = torch.randint(
+        0, 11, (int(done.sum()), 7, 7, 3), generator=g, dtype=torch.uint8
+    )
+    batch = TensorDict(
+        {
+            "observation": obs,
+            "next": {
+                "observation": next_obs,
+                "reward": reward[..., None],
+                "done": done[..., None],
+                "terminated": terminated[..., None],
+            },
+        },
+        [envs, steps],
+    )
+    return batch, obs, next_obs, reward, done, terminated
+
+
+def critic_values(model, obs: torch.Tensor) -> torch.Tensor:
+    """The critic's values of [envs, steps, 7, 7, 3] observations, [envs, steps]."""
+    with torch.no_grad():
+        flat = TensorDict({"observation": obs.reshape(-1, 7, 7, 3)}, [obs.shape[0] * obs.shape[1]])
+        return model.get_value_operator()(flat).get("state_value").reshape(obs.shape[:2])
+
+
 @pytest.fixture(scope="module")
 def one_torch_thread():
     """Small convs on a shared 2-core machine: a second thread only adds contention."""
@@ -142,3 +180,15 @@ def fake_infodist_checkpoint(
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     torch.save(state, path)
     return path
+
+
+@pytest.fixture(scope="module")
+def teacher(tmp_path_factory):
+    """A 256-frame plain-PPO checkpoint on the one-room task: a real trained policy whose
+    sampled actions still solve some episodes (InfODist's teacher, JSRL's guide)."""
+    from infodist.run_files import CHECKPOINT_NAME
+    from infodist.trainer import Trainer
+
+    run_dir = tmp_path_factory.mktemp("teacher")
+    Trainer(compose([*TINY, f"run_dir={run_dir}", "env=multiroom_n1"])).train()
+    return run_dir / CHECKPOINT_NAME

@@ -11,20 +11,10 @@ import pytest
 import torch
 
 from infodist.checkpoint import load_checkpoint
-from infodist.config import compose
 from infodist.run_files import CHECKPOINT_NAME
 from infodist.trainer import Trainer
-from tests.conftest import TINY
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
-
-
-@pytest.fixture(scope="module")
-def teacher(tmp_path_factory):
-    """A 256-frame plain-PPO checkpoint on the one-room task (InfODist's teacher, JSRL's guide)."""
-    run_dir = tmp_path_factory.mktemp("teacher")
-    Trainer(compose([*TINY, f"run_dir={run_dir}", "env=multiroom_n1"])).train()
-    return run_dir / CHECKPOINT_NAME
 
 
 def training_rows(run_dir):

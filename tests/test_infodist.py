@@ -41,14 +41,6 @@ SMALL = (
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
-@pytest.fixture(scope="module")
-def teacher(tmp_path_factory):
-    """A 256-frame plain-PPO checkpoint on the one-room task."""
-    run_dir = tmp_path_factory.mktemp("teacher")
-    Trainer(compose([*TINY, f"run_dir={run_dir}", "env=multiroom_n1"])).train()
-    return run_dir / CHECKPOINT_NAME
-
-
 def infodist_cfg(run_dir, *overrides):
     return compose([*TINY, f"run_dir={run_dir}", "method=infodist", *overrides])
 

@@ -16,7 +16,7 @@ from infodist.models import make_actor_critic
 from infodist.ppo import PPOConfig, loss_total
 from infodist.trainer import Trainer
 from losses.iter import STUDENT_KEY, make_iter_loss
-from tests.conftest import reference_gae
+from tests.conftest import collected_batch, critic_values, reference_gae
 
 #: 128-frame batches (conftest TINY): phase 0 = updates 1-2, phase 1 = 3-4, phase 2 = 5-6.
 SCHEDULE = ("method=distill", "method.initial_frames=256", "method.phase_frames=256")
@@ -219,51 +219,20 @@ def test_checkpoint_holds_the_student_and_resume_continues(make_cfg, tmp_path):
 def test_student_targets_are_gae_with_the_students_own_critic():
     """rl-iter: the student learns from the teacher's data with advantages of *its* critic."""
     torch.manual_seed(0)
-    ppo = PPOConfig(gamma=0.9, gae_lambda=0.8)
     teacher = make_actor_critic((7, 7, 3), 7)
-    loss = make_iter_loss(teacher, ppo)
-    envs, steps = 3, 10
-    g = torch.Generator().manual_seed(1)
-    obs = torch.randint(0, 11, (envs, steps, 7, 7, 3), generator=g, dtype=torch.uint8)
-    # As collected: s'_t is s_{t+1}, except at the last step and where an episode ended
-    # (the terminal or time-out observation, then a reset one).
-    next_obs = torch.cat(
-        [obs[:, 1:], torch.randint(0, 11, (envs, 1, 7, 7, 3), generator=g, dtype=torch.uint8)], 1
-    )
-    reward = torch.rand(envs, steps, generator=g)
-    terminated = torch.zeros(envs, steps, dtype=torch.bool)
-    truncated = torch.zeros(envs, steps, dtype=torch.bool)
-    terminated[0, 3], truncated[1, 6], terminated[2, 9] = True, True, True
-    done = terminated | truncated
-    last = torch.randint(0, 11, (int(done.sum()), 7, 7, 3), generator=g, dtype=torch.uint8)
-    next_obs[done] = last
-    batch = TensorDict(
-        {
-            "observation": obs,
-            "next": {
-                "observation": next_obs,
-                "reward": reward[..., None],
-                "done": done[..., None],
-                "terminated": terminated[..., None],
-            },
-        },
-        [envs, steps],
-    )
+    loss = make_iter_loss(teacher, PPOConfig(gamma=0.9, gae_lambda=0.8))
+    ends = {(0, 3): "terminated", (1, 6): "truncated", (2, 9): "terminated"}
+    batch, obs, next_obs, reward, done, terminated = collected_batch(3, 10, ends)
     loss.student_targets(batch)
-
-    def values(model, x):
-        with torch.no_grad():
-            td = TensorDict({"observation": x.reshape(-1, 7, 7, 3)}, [envs * steps])
-            return model.get_value_operator()(td).get("state_value").reshape(envs, steps)
-
     student = loss.student_model
-    advantage, target = reference_gae(
-        values(student, obs), values(student, next_obs), reward, done, terminated, 0.9, 0.8
-    )
+
+    def gae(model):
+        values = critic_values(model, obs), critic_values(model, next_obs)
+        return reference_gae(*values, reward, done, terminated, 0.9, 0.8)
+
+    advantage, target = gae(student)
     got = batch.get(STUDENT_KEY)
     torch.testing.assert_close(got.get("advantage").squeeze(-1), advantage)
     torch.testing.assert_close(got.get("value_target").squeeze(-1), target)
-    teacher_advantage, _ = reference_gae(
-        values(teacher, obs), values(teacher, next_obs), reward, done, terminated, 0.9, 0.8
-    )
+    teacher_advantage, _ = gae(teacher)
     assert not torch.allclose(teacher_advantage, advantage, atol=1e-3), "critics must differ"

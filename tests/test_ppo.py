@@ -9,7 +9,7 @@ from torchrl.objectives import ClipPPOLoss
 
 from infodist.models import make_actor_critic
 from infodist.ppo import PPOConfig, loss_total, make_gae, make_ppo_loss
-from tests.conftest import ppo_minibatch, reference_gae
+from tests.conftest import collected_batch, critic_values, ppo_minibatch, reference_gae
 
 
 def minibatch() -> TensorDict:
@@ -104,41 +104,18 @@ def test_gae_bootstraps_every_step_on_its_own_next_state():
 def test_gae_equals_the_textbook_recursion_on_a_collected_batch():
     torch.manual_seed(0)
     model = make_actor_critic((7, 7, 3), 7)
-    g = torch.Generator().manual_seed(1)
-    envs, steps = 3, 12
-    obs = torch.randint(0, 11, (envs, steps + 1, 7, 7, 3), generator=g, dtype=torch.uint8)
-    next_obs = obs[:, 1:].clone()
-    obs = obs[:, :-1]
-    reward = torch.rand(envs, steps, generator=g)
-    terminated = torch.zeros(envs, steps, dtype=torch.bool)
-    truncated = torch.zeros(envs, steps, dtype=torch.bool)
-    terminated[0, 4], truncated[1, 5], truncated[2, 2], terminated[2, 8] = True, True, True, True
-    done = terminated | truncated
-    # an episode's last observation, then the next one's reset observation as the next row
-    next_obs[done] = torch.randint(
-        0, 11, (int(done.sum()), 7, 7, 3), generator=g, dtype=torch.uint8
-    )
-    batch = TensorDict(
-        {
-            "observation": obs,
-            "next": {
-                "observation": next_obs,
-                "reward": reward[..., None],
-                "done": done[..., None],
-                "terminated": terminated[..., None],
-            },
-        },
-        [envs, steps],
-    )
-    ppo = PPOConfig(gamma=0.9, gae_lambda=0.8)
+    ends = {(0, 4): "terminated", (1, 5): "truncated", (2, 2): "truncated", (2, 8): "terminated"}
+    batch, obs, next_obs, reward, done, terminated = collected_batch(3, 12, ends)
     with torch.no_grad():
-        make_gae(model, ppo)(batch)
-        value = model.get_value_operator()
-
-        def v(x):
-            td = TensorDict({"observation": x.reshape(-1, 7, 7, 3)}, [x.shape[0] * x.shape[1]])
-            return value(td).get("state_value").reshape(envs, steps)
-
-        advantage, target = reference_gae(v(obs), v(next_obs), reward, done, terminated, 0.9, 0.8)
+        make_gae(model, PPOConfig(gamma=0.9, gae_lambda=0.8))(batch)
+    advantage, target = reference_gae(
+        critic_values(model, obs),
+        critic_values(model, next_obs),
+        reward,
+        done,
+        terminated,
+        0.9,
+        0.8,
+    )
     torch.testing.assert_close(batch.get("advantage").squeeze(-1), advantage)
     torch.testing.assert_close(batch.get("value_target").squeeze(-1), target)

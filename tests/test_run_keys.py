@@ -12,19 +12,10 @@ from infodist.cache import stage_key
 from infodist.config import compose
 from infodist.run_keys import RESULT_NEUTRAL_KEYS, is_result_neutral, run_name
 from infodist.trainer import comparable_config
-from tests.conftest import run_module
+from tests.conftest import TINY, run_module
 
-CLI = (
-    "num_envs=4",
-    "num_steps=32",
-    "minibatch_size=64",
-    "epochs=1",
-    "total_frames=256",
-    "eval.episodes=4",
-    "eval.every_frames=0",
-    "progress=false",
-    "raw_fps_frames=0",
-)
+#: The tiny job, as a user would type it (torch_threads left at its default: it is varied).
+CLI = tuple(o for o in TINY if not o.startswith("torch_threads"))
 
 #: One changed value for every result-neutral key a user may pass on the command line.
 NEUTRAL_OVERRIDES = (
