@@ -336,3 +336,57 @@ def test_checkpoint_holds_the_ensemble_once_and_older_checkpoints_resume(tmp_pat
     resumed = Trainer(infodist_cfg(run_dir, *overrides, "total_frames=512"))
     assert resumed.resumed
     assert resumed.train()["frames"] == 512
+
+
+def test_bootstrapped_updates_chain_proximity_back_from_the_goal(tmp_path):
+    """``proximity_loss=bootstrap``: a state one step before the goal regresses to delta, the
+    state before it to delta^2 (through the ensemble's own prediction), a state before a
+    death to 0; demonstrations keep their discounted targets."""
+    torch.manual_seed(0)
+    hook, near, _ = _hook_with_synthetic_data(
+        tmp_path,
+        "method.proximity_loss=bootstrap",
+        "method.proximity_samples=64",
+        "method.delta=0.8",
+        "method.expectile=0.5",
+    )
+    cell = lambda v: torch.full((7, 7, 3), v, dtype=torch.uint8)  # noqa: E731
+    two, one, goal, doomed, lava = cell(4), cell(5), cell(6), cell(1), cell(3)
+    for _ in range(32):
+        hook.transitions.add_episode(torch.stack([two, one, goal]), success=True, terminated=True)
+        hook.transitions.add_episode(torch.stack([doomed, lava]), success=False, terminated=True)
+    for _ in range(150):
+        metrics = hook.update_proximity()
+    f = lambda s: float(hook.ensemble.proximity(s[None]))  # noqa: E731
+    assert f(one) == pytest.approx(0.8, abs=0.08)
+    assert f(two) == pytest.approx(0.64, abs=0.08)
+    assert f(doomed) < 0.1
+    assert float(hook.ensemble.proximity(near)) == pytest.approx(0.9, abs=0.08)
+    assert {"proximity/loss_bootstrap", "proximity/transitions"} <= metrics.keys()
+    assert "proximity/loss_failure" not in metrics
+
+
+def test_graph_labels_come_from_the_student_episodes_on_the_full_grid(tmp_path, teacher):
+    """``student_labels=graph``: a tiny run fills the experience graph (not the buffers) with
+    full-grid states, and the online updates sample it."""
+    run_dir = tmp_path / "run"
+    cfg = infodist_cfg(
+        run_dir,
+        f"method.teacher={teacher}",
+        *SMALL,
+        "method.min_failures=16",
+        "method.proximity_obs=full",
+        "method.proximity_input=onehot",
+        "method.student_labels=graph",
+    )
+    trainer = Trainer(cfg)
+    trainer.train()
+    hook = trainer.method.hooks[0]
+    reached, unreached = hook.graph.counts()
+    assert unreached > 0 and len(hook.graph) == reached + unreached
+    assert hook.graph.obs.shape[1:] == (13, 13, 3)  # the full grid, not the 7x7 view
+    assert len(hook.success_buffer) == len(hook.failure_buffer) == 0
+    rows = read_metrics(run_dir)
+    assert any(row.get("proximity/loss") for row in rows)
+    saved = load_checkpoint(run_dir / CHECKPOINT_NAME)["hooks"][0]["graph"]
+    assert len(saved["obs"]) == len(hook.graph)
