@@ -390,3 +390,74 @@ def test_graph_labels_come_from_the_student_episodes_on_the_full_grid(tmp_path, 
     assert any(row.get("proximity/loss") for row in rows)
     saved = load_checkpoint(run_dir / CHECKPOINT_NAME)["hooks"][0]["graph"]
     assert len(saved["obs"]) == len(hook.graph)
+
+
+def test_logged_proximity_losses_are_the_means_over_the_rounds_steps(tmp_path, monkeypatch):
+    import infodist.methods.infodist as module
+
+    torch.manual_seed(0)
+    hook, _, _ = _hook_with_synthetic_data(
+        tmp_path,
+        "method.proximity_samples=64",
+        "method.proximity_batch_size=32",
+        "method.proximity_epochs=3",
+    )
+    seen = []
+    paired = module.paired_mse
+
+    def recording(*args):
+        success, failure, predictions = paired(*args)
+        seen.append((success.item(), failure.item()))
+        return success, failure, predictions
+
+    monkeypatch.setattr(module, "paired_mse", recording)
+    metrics = hook.update_proximity()
+    assert len(seen) == 6  # 3 epochs x 2 minibatches of 32
+    success, failure = (sum(v) / len(v) for v in zip(*seen, strict=True))
+    assert metrics["proximity/loss_success"] == pytest.approx(success)
+    assert metrics["proximity/loss_failure"] == pytest.approx(failure)
+    assert metrics["proximity/loss"] == pytest.approx(success + failure)
+
+
+@pytest.mark.parametrize(("every", "measured"), [(100, [0, 100, 250, 300]), (0, [0])])
+def test_reward_quality_is_measured_on_its_schedule(tmp_path, every, measured):
+    from types import SimpleNamespace
+
+    hook = instantiate(infodist_cfg(tmp_path, "method.quality_layouts=1").method.hooks[0])
+    hook.quality_every_frames = every
+    calls = []
+    hook.reward_quality = lambda ctx: calls.append(ctx.frames) or {"analysis/reward_x": 1.0}
+    batch = TensorDict({"next": {"reward": torch.zeros(2, 3, 1)}}, [2, 3])
+    for frames in (0, 50, 100, 150, 250, 299, 300):
+        metrics = hook.before_update(batch, SimpleNamespace(frames=frames, model=None))
+        assert ("analysis/reward_x" in metrics) == (frames in measured)
+    assert calls == measured
+    restored = instantiate(infodist_cfg(tmp_path, "method.quality_layouts=1").method.hooks[0])
+    restored.load_state_dict(hook.state_dict())
+    assert restored.next_quality_frames == hook.next_quality_frames
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ("method.proximity_loss=bootstrap",),
+        ("method.student_labels=graph", "method.proximity_obs=full"),
+    ],
+)
+def test_label_state_round_trips_through_the_hook(tmp_path, overrides):
+    cfg = infodist_cfg(tmp_path, "method.ensemble_size=2", "method.quality_layouts=0", *overrides)
+    hook = instantiate(cfg.method.hooks[0])
+    shape = hook.ensemble.obs_shape
+    episode = torch.randint(0, 9, (5, *shape), dtype=torch.uint8)
+    if hook.transitions is not None:
+        hook.transitions.add_episode(episode, success=True, terminated=True)
+    else:
+        hook.graph.add_episode(episode, success=True)
+    copy = instantiate(cfg.method.hooks[0])
+    copy.load_state_dict(hook.state_dict())
+    if hook.transitions is not None:
+        assert len(copy.transitions) == 4
+        assert torch.equal(copy.transitions.next_obs[:4], hook.transitions.next_obs[:4])
+        assert torch.equal(copy.transitions.states.targets, hook.transitions.states.targets)
+    else:
+        assert copy.graph.distances().tolist() == hook.graph.distances().tolist() == [4, 3, 2, 1]
