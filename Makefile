@@ -49,7 +49,7 @@ mutation: $(STAMP)
 	$(PY) -m pip install --quiet "mutmut>=3.10"
 	$(VENV)/bin/mutmut run --max-children 2 || true
 	$(VENV)/bin/mutmut results --all true > mutmut-results.txt || $(VENV)/bin/mutmut results > mutmut-results.txt
-	$(PY) scripts/mutation_score.py mutmut-results.txt
+	$(PY) scripts/mutation_score.py mutmut-results.txt --triage
 
 clean:
 	rm -rf runs multirun outputs .pytest_cache

@@ -1,15 +1,20 @@
 """Mutation score per module from ``mutmut results --all true`` (``make mutation``).
 
 Killed and timed-out mutants count as caught; survivors and mutants no selected test
-reaches count against the score. Prints a markdown table.
+reaches count against the score. Prints a markdown table; with ``--triage`` also sorts the
+survivors by the kind of change (``mutmut show``): ones that cannot change behaviour here
+(an error message's text, an argument equal to its default, ``strict=`` of a zip over
+equal-length sequences, the sign of a size-1 axis, a defensive clamp of in-range cell
+values) and the rest, listed by function.
 
     .venv/bin/mutmut results --all true > mutmut-results.txt
-    python scripts/mutation_score.py mutmut-results.txt
+    python scripts/mutation_score.py mutmut-results.txt [--triage]
 """
 
 from __future__ import annotations
 
 import re
+import subprocess
 import sys
 from collections import Counter, defaultdict
 
@@ -25,13 +30,35 @@ def module_of(name: str) -> str:
     return "/".join(parts) + ".py"
 
 
-def main(path: str) -> None:
+#: Kinds of surviving mutant that cannot change what the code computes on its inputs here.
+EQUIVALENT = (
+    ("message text", re.compile(r"(raise \w+\(|assert .*,|f\"|XX|ValueError\(None\))")),
+    ("argument equal to its default", re.compile(r"(dtype=None|device=None|kind=None)|, \)")),
+    ("zip strict flag", re.compile(r"strict=")),
+    ("sign of a size-1 axis", re.compile(r"squeeze\(\+1\)")),
+    ("defensive clamp", re.compile(r"\.clamp\(")),
+)
+
+
+def classify(mutant: str, mutmut: str) -> str:
+    diff = subprocess.run([mutmut, "show", mutant], capture_output=True, text=True).stdout
+    changed = [line for line in diff.splitlines() if line.startswith("+ ")]
+    for kind, pattern in EQUIVALENT:
+        if changed and all(pattern.search(line) for line in changed):
+            return kind
+    return "other"
+
+
+def main(path: str, triage: bool = False, mutmut: str = ".venv/bin/mutmut") -> None:
     by_module: dict[str, Counter] = defaultdict(Counter)
+    survivors = []
     with open(path) as handle:
         for line in handle:
             match = LINE.match(line)
             if match:
                 by_module[module_of(match["name"])][match["status"]] += 1
+                if match["status"] == "survived":
+                    survivors.append(line.split(":")[0].strip())
     total = Counter()
     print("| module | mutants | killed | survived | no tests | score |")
     print("|---|---:|---:|---:|---:|---:|")
@@ -40,6 +67,17 @@ def main(path: str) -> None:
         total.update(counts)
         print(row(module, counts))
     print(row("**all**", total))
+    if triage:
+        kinds = defaultdict(list)
+        for mutant in survivors:
+            kinds[classify(mutant, mutmut)].append(mutant)
+        print("\n| survivors by kind | count |\n|---|---:|")
+        for kind, mutants in sorted(kinds.items(), key=lambda kv: -len(kv[1])):
+            print(f"| {kind} | {len(mutants)} |")
+        others = Counter(m.rsplit("__mutmut_", 1)[0] for m in kinds.get("other", []))
+        print("\n| function with other survivors | count |\n|---|---:|")
+        for function, count in others.most_common():
+            print(f"| `{function}` | {count} |")
 
 
 def row(name: str, counts: Counter) -> str:
@@ -52,4 +90,5 @@ def row(name: str, counts: Counter) -> str:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1] if len(sys.argv) > 1 else "mutmut-results.txt")
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    main(args[0] if args else "mutmut-results.txt", triage="--triage" in sys.argv)
