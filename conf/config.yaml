@@ -6,6 +6,7 @@ defaults:
   - method: sparse
   - env: multiroom_n2
   - logger: csv
+  - analysis: default
   - _self_
 
 run_dir: ${hydra:runtime.output_dir}

@@ -39,6 +39,7 @@ class AnalysisConfig:
     expert_frames: int = 200_000
     expert_seed: int = 0  # one expert for every method and seed: same inputs for all
     expert_checkpoint: str | None = None  # filled by the stage layer (infodist.cache.prepare)
+    hooks: list[Any] = field(default_factory=list)  # conf/analysis/: what measures the flags
 
 
 @dataclass

@@ -13,10 +13,12 @@ and minimises whatever ``loss_*`` terms the loss module returns.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import torch
 from omegaconf import DictConfig
 from tensordict import TensorDictBase
@@ -53,6 +55,16 @@ class TrainingHook:
         """Extra observation keys the training env must emit beside ``observation`` (e.g.
         ``"full_grid"``: a learned reward that sees the whole grid while the policy keeps its
         view)."""
+        return ()
+
+    def env_wrappers(self) -> list[Callable[[gym.Env], gym.Env]]:
+        """Gymnasium wrappers around every training env (picklable, e.g. wrapper classes),
+        for measurements the env must make per step (an analysis's visit counter)."""
+        return []
+
+    def env_info_keys(self) -> tuple[str, ...]:
+        """Integer ``info`` entries of those wrappers to carry into the batch's ``next``
+        (per-episode running values, zeroed when an env resets)."""
         return ()
 
     def env_transforms(self) -> list[Transform]:

@@ -63,10 +63,20 @@ class Method:
     batch_transforms: list[Transform] = field(default_factory=list)
 
 
-def make_method(cfg: DictConfig) -> Method:
-    from infodist.analysis.setup import analysis_hooks
+def make_hooks(entries) -> list[TrainingHook]:
+    """Instantiate hook entries; one whose ``enabled`` is false or 0 is skipped."""
+    hooks = []
+    for entry in entries or []:
+        entry = OmegaConf.to_container(entry, resolve=True)
+        if not entry.pop("enabled", True):
+            continue
+        hooks.append(instantiate(OmegaConf.create(entry)))
+    return hooks
 
-    hooks = [instantiate(h) for h in cfg.method.get("hooks", [])] + analysis_hooks(cfg)
+
+def make_method(cfg: DictConfig) -> Method:
+    """The method's hooks, then the configured analyses' (``conf/analysis/``)."""
+    hooks = make_hooks(cfg.method.get("hooks")) + make_hooks(cfg.analysis.get("hooks"))
     transforms = [instantiate(t) for t in cfg.method.get("batch_transforms", [])]
     for hook in hooks:
         transforms.extend(hook.batch_transforms())
@@ -291,9 +301,10 @@ class Trainer:
             cfg.num_workers,
             cfg.env.full_obs,
             seed=self._env_seed(),
-            track_visits=cfg.analysis.visitation,
             pipeline=cfg.pipeline,
             full_grid=FULL_GRID_KEY in {k for h in self.method.hooks for k in h.env_observations()},
+            wrappers=[w for hook in self.method.hooks for w in hook.env_wrappers()],
+            info_keys=[k for hook in self.method.hooks for k in hook.env_info_keys()],
         )
         env_transforms = [t for hook in self.method.hooks for t in hook.env_transforms()]
         policy = self.model.get_policy_operator()

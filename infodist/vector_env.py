@@ -10,7 +10,7 @@ needs no extra transforms on the hot path.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from functools import partial
 
 import gymnasium as gym
@@ -21,8 +21,6 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from infodist.analysis.visitation import INFO_KEY as VISITS_KEY
-from infodist.analysis.visitation import OffPathVisitCounter
 from infodist.envs import make_env
 
 #: Number of MiniGrid actions (left, right, forward, pickup, drop, toggle, done).
@@ -49,9 +47,19 @@ def where_done(
     }
 
 
-def make_counted_env(env_name: str, full_obs: bool = False) -> gym.Env:
-    """An env that also reports visits to an off-path cell (``info["offpath_visits"]``)."""
-    return OffPathVisitCounter(make_env(env_name, full_obs=full_obs))
+#: A gymnasium wrapper factory (``env -> env``), e.g. a wrapper class; must pickle, since the
+#: sharded vector env builds its envs in worker processes.
+EnvWrapper = Callable[[gym.Env], gym.Env]
+
+
+def make_wrapped_env(
+    env_name: str, full_obs: bool = False, wrappers: Sequence[EnvWrapper] = ()
+) -> gym.Env:
+    """``make_env`` with ``wrappers`` applied innermost first (hooks declare them)."""
+    env = make_env(env_name, full_obs=full_obs)
+    for wrap in wrappers:
+        env = wrap(env)
+    return env
 
 
 def make_gym_vector_env(
@@ -59,24 +67,25 @@ def make_gym_vector_env(
     num_envs: int,
     num_workers: int = 1,
     full_obs: bool = False,
-    track_visits: bool = False,
     pipeline: bool = False,
+    wrappers: Sequence[EnvWrapper] = (),
+    info_keys: Sequence[str] = (),
 ) -> gym.vector.VectorEnv:
     """A gymnasium vector env with autoreset disabled (TorchRL resets done envs itself).
 
     ``pipeline``: ``num_workers`` processes with two shards each, steppable one at a time.
+    ``wrappers`` wrap every env; ``info_keys`` are the integer ``info`` entries they report
+    that a sharded env must carry back from its workers.
     """
-    factory = make_counted_env if track_visits else make_env
     fns: list[Callable[[], gym.Env]] = [
-        partial(factory, env_name, full_obs=full_obs) for _ in range(num_envs)
+        partial(make_wrapped_env, env_name, full_obs, tuple(wrappers)) for _ in range(num_envs)
     ]
     if num_workers <= 1 and not pipeline:
         return SyncVectorEnv(fns, copy=False, autoreset_mode=AutoresetMode.DISABLED)
     from infodist.sharded_vector_env import ShardedVectorEnv
 
-    info_keys = (VISITS_KEY,) if track_visits else ()
     return ShardedVectorEnv(
-        fns, num_workers, info_keys=info_keys, shards_per_worker=2 if pipeline else 1
+        fns, num_workers, info_keys=tuple(info_keys), shards_per_worker=2 if pipeline else 1
     )
 
 
@@ -86,7 +95,9 @@ class MiniGridVecEnv(EnvBase):
     Keys: ``observation`` (uint8 image), ``action`` (int64 index), and in ``next``:
     ``reward``, ``done``/``terminated``/``truncated``, plus ``success``,
     ``episode_return`` and ``episode_length`` (running values; final at ``done``), and
-    with ``track_visits`` the running ``offpath_visits`` count of the Fig. 5a analysis.
+    every integer ``info`` entry named in ``info_keys`` that the ``wrappers`` report (e.g. an
+    analysis's per-episode counter; zeroed when its env resets). The env itself knows no
+    analysis: hooks declare wrappers and keys (``TrainingHook.env_wrappers``).
     """
 
     _batch_locked = True
@@ -98,19 +109,20 @@ class MiniGridVecEnv(EnvBase):
         num_workers: int = 1,
         full_obs: bool = False,
         seed: int = 0,
-        track_visits: bool = False,
         pipeline: bool = False,
         full_grid: bool = False,
+        wrappers: Sequence[EnvWrapper] = (),
+        info_keys: Sequence[str] = (),
     ) -> None:
         super().__init__(batch_size=torch.Size([num_envs]), device="cpu")
         self.env_name = env_name
         self.num_envs = num_envs
-        self.track_visits = track_visits
+        self.info_keys = tuple(info_keys)
         self.full_grid = full_grid
         self._vec = make_gym_vector_env(
-            env_name, num_envs, num_workers, full_obs, track_visits, pipeline
+            env_name, num_envs, num_workers, full_obs, pipeline, wrappers, self.info_keys
         )
-        self._visits = np.zeros(num_envs, dtype=np.int64)
+        self._info = {key: np.zeros(num_envs, dtype=np.int64) for key in self.info_keys}
         obs_shape = self._vec.single_observation_space.shape
         self._return = np.zeros(num_envs, dtype=np.float32)
         self._length = np.zeros(num_envs, dtype=np.int64)
@@ -123,8 +135,8 @@ class MiniGridVecEnv(EnvBase):
             episode_length=Unbounded(shape=n + (1,), dtype=torch.int64),
             shape=n,
         )
-        if track_visits:
-            self.observation_spec[VISITS_KEY] = Unbounded(shape=n + (1,), dtype=torch.int64)
+        for key in self.info_keys:
+            self.observation_spec[key] = Unbounded(shape=n + (1,), dtype=torch.int64)
         if full_grid:
             if not isinstance(self._vec, SyncVectorEnv):
                 from infodist.errors import ConfigError
@@ -213,7 +225,7 @@ class MiniGridVecEnv(EnvBase):
     def observation_keys(self) -> tuple[str, ...]:
         """The per-state arrays (``observation`` and the running episode statistics)."""
         keys = ("observation", "success", "episode_return", "episode_length")
-        keys = (*keys, VISITS_KEY) if self.track_visits else keys
+        keys = (*keys, *self.info_keys)
         return (*keys, FULL_GRID_KEY) if self.full_grid else keys
 
     def _step_outputs(
@@ -225,8 +237,8 @@ class MiniGridVecEnv(EnvBase):
         truncated: np.ndarray,
         info: dict[str, np.ndarray],
     ) -> dict[str, np.ndarray]:
-        if self.track_visits:
-            self._visits[part] = info[VISITS_KEY]
+        for key, values in self._info.items():
+            values[part] = info[key]
         reward = reward.astype(np.float32)
         self._return[part] += reward
         self._length[part] += 1
@@ -240,7 +252,8 @@ class MiniGridVecEnv(EnvBase):
     def _clear_episode_stats(self, mask: np.ndarray) -> None:
         self._return[mask] = 0.0
         self._length[mask] = 0
-        self._visits[mask] = 0
+        for values in self._info.values():
+            values[mask] = 0
 
     def _observation_arrays(
         self, obs: np.ndarray, success: np.ndarray, part: slice = slice(None)
@@ -251,8 +264,8 @@ class MiniGridVecEnv(EnvBase):
             "episode_return": self._return[part, None].copy(),
             "episode_length": self._length[part, None].copy(),
         }
-        if self.track_visits:
-            arrays[VISITS_KEY] = self._visits[part, None].copy()
+        for key, values in self._info.items():
+            arrays[key] = values[part, None].copy()
         if self.full_grid:
             # The envs are in the state ``obs`` shows (post-step, or just reset).
             envs = self._vec.envs[part]

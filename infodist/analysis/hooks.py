@@ -9,16 +9,27 @@ from tensordict import TensorDict, TensorDictBase
 
 from infodist.analysis.feature_rank import effective_rank, srank
 from infodist.analysis.visitation import INFO_KEY as VISITS_KEY
+from infodist.analysis.visitation import OffPathVisitCounter
+from infodist.errors import ConfigError
 from infodist.hooks import TrainContext, TrainingHook
 from infodist.models import FEATURES_KEY, OBS_KEY
 
 
 class VisitationHook(TrainingHook):
-    """Per-episode off-path visits (Fig. 5a): batch mean and running mean over episodes."""
+    """Per-episode off-path visits (Fig. 5a): batch mean and running mean over episodes.
+
+    The env counts them: this hook wraps every training env in ``OffPathVisitCounter``.
+    """
 
     def __init__(self) -> None:
         self.total = 0.0
         self.episodes = 0
+
+    def env_wrappers(self) -> list:
+        return [OffPathVisitCounter]
+
+    def env_info_keys(self) -> tuple[str, ...]:
+        return (VISITS_KEY,)
 
     def after_update(self, batch: TensorDictBase, ctx: TrainContext) -> dict[str, float]:
         done = batch.get(("next", "done")).squeeze(-1)
@@ -51,6 +62,29 @@ class FeatureRankHook(TrainingHook):
         self.every_frames = every_frames
         self.delta = delta
         self.next_frames = 0
+
+    @classmethod
+    def from_expert(
+        cls,
+        every_frames: int,
+        expert_checkpoint: str | None,
+        expert_env: str,
+        states: int,
+        full_obs: bool = False,
+    ) -> FeatureRankHook:
+        """Measured on ``states`` states of the vanilla-RL expert's greedy episodes."""
+        from infodist.analysis.expert_states import cached_expert_states
+        from infodist.checkpoint import preserved_rng
+
+        if not expert_checkpoint:
+            raise ConfigError(
+                "analysis.feature_rank_every needs the vanilla-RL expert: pass "
+                "analysis.expert_checkpoint=PATH, or let the stage layer produce it "
+                "(infodist.cache.prepare, which python -m infodist.train runs)"
+            )
+        with preserved_rng():  # loading the expert builds (and seeds) a network
+            fixed = cached_expert_states(expert_checkpoint, expert_env, states, full_obs=full_obs)
+        return cls(fixed, every_frames)
 
     @torch.no_grad()
     def measure(self, ctx: TrainContext) -> dict[str, float]:
