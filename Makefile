@@ -30,14 +30,14 @@ test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow $(ARGS)
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check infodist transforms losses tests scripts
-	$(VENV)/bin/ruff format --check infodist transforms losses tests scripts
+	$(VENV)/bin/ruff check infodist tests scripts
+	$(VENV)/bin/ruff format --check infodist tests scripts
 
 ## Throughput benchmark: raw env rate vs our training loop vs torch-ac (docs/benchmarks.md);
 ## ~15 min on 2 cores (every row 3 times). ARGS="--no-scaling --repeats 1" for a quick look.
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e ".[bench]"
-	$(PY) -m infodist.bench $(ARGS)
+	$(PY) -m scripts.bench $(ARGS)
 
 ## The study at reduced budgets (hours on 2 cores; resumable): results/paper-small/.
 reproduce-small: $(STAMP)

@@ -17,7 +17,7 @@ hydra:
     config:
       override_dirname:
         # infodist.run_name drops the keys already in the path and the result-neutral ones
-        # (infodist/run_keys.py: one list for the run dir, the stage cache and resume)
+        # (infodist/runs/keys.py: one list for the run dir, the stage cache and resume)
         exclude_keys: []
   run:
     dir: runs/${method.name}/${env.name}/${infodist.run_name:${hydra:job.override_dirname}}/seed${seed}

@@ -5,14 +5,14 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from infodist.policy import GreedyPolicy
+    from infodist.loop.policy import GreedyPolicy
 
 __version__ = "0.1.0"
 
 
 def load_policy(path) -> GreedyPolicy:
     """Load a checkpoint (or a run dir) as a greedy policy: ``act(obs)``, ``features(obs)``."""
-    from infodist.policy import load_policy as _load
+    from infodist.loop.policy import load_policy as _load
 
     return _load(path)
 

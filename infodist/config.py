@@ -14,7 +14,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig
 
 from infodist.errors import ConfigError
-from infodist.ppo import PPOConfig
+from infodist.loop.ppo import PPOConfig
 
 
 @dataclass
@@ -38,7 +38,9 @@ class AnalysisConfig:
     expert_env: str = "multiroom_n2"  # the vanilla-RL expert (sparse PPO) providing them
     expert_frames: int = 200_000
     expert_seed: int = 0  # one expert for every method and seed: same inputs for all
-    expert_checkpoint: str | None = None  # filled by the stage layer (infodist.cache.prepare)
+    expert_checkpoint: str | None = (
+        None  # filled by the stage layer (infodist.stages.cache.prepare)
+    )
     hooks: list[Any] = field(default_factory=list)  # conf/analysis/: what measures the flags
 
 
@@ -63,8 +65,8 @@ class CurriculumConfig:
 
 @dataclass
 class CheckpointConfig:
-    # atomic checkpoint period (also written at the end): 50 updates ~ 100k frames, 25-50 s on
-    # 2 cores; InfODist's 100k-state buffers make each checkpoint ~30 MB (~1 s with fsync)
+    # atomic checkpoint period in PPO updates (also written at the end); its cost with
+    # InfODist's buffers: docs/benchmarks.md
     every_updates: int = 50
 
 
@@ -79,10 +81,11 @@ class TrainConfig(PPOConfig):
     num_workers: int = 1  # env worker processes (1 = step envs in the training process)
     # Pipelined collection: the envs step in num_workers processes, 2 shards each, and the
     # training process computes one shard's actions while another steps. Same batches;
-    # faster from 32 envs on 2 cores, slower at 16 (docs/benchmarks.md).
+    # when it pays: docs/benchmarks.md.
     pipeline: bool = False
-    torch_threads: int = 1  # intra-op threads; 0 = one per core (2 threads gain ~7% on an idle
-    # 2-core machine but slow down 10x when another job shares the cores, as in sweeps)
+    # intra-op threads; 0 = one per core. 1 by default: more threads slow a job down badly
+    # when another job shares the cores, as in sweeps (docs/benchmarks.md)
+    torch_threads: int = 1
     fast_rollout: bool = True  # numpy collection loop; False = TorchRL's Collector (same data)
     # auto: a tqdm bar on a terminal, plain lines (no \r) otherwise; bar | lines | off
     progress: str = "auto"
@@ -90,7 +93,9 @@ class TrainConfig(PPOConfig):
     run_dir: str = "."  # filled in by Hydra with the job's output directory
     cache_dir: str = "cache"  # finished teachers / source stages shared between jobs
     init_from: str | None = None  # checkpoint whose model weights initialise this stage
-    stage: str = "all"  # source | transfer | all (for a target env; see infodist/curriculum.py)
+    stage: str = (
+        "all"  # source | transfer | all (for a target env; see infodist/stages/curriculum.py)
+    )
     eval: EvalConfig = field(default_factory=EvalConfig)
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
     analysis: AnalysisConfig = field(default_factory=AnalysisConfig)

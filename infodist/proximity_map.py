@@ -23,9 +23,9 @@ import numpy as np
 from infodist.analysis.layouts import state_graphs
 from infodist.analysis.reward_probe import horizon_of, score_ensemble
 from infodist.analysis.reward_quality import GraphScores, exact_proximity, reward_quality
-from infodist.checkpoint import load_checkpoint
 from infodist.cli import int_arg, run_command
 from infodist.envs.state_graph import StateGraph
+from infodist.loop.checkpoint import load_checkpoint
 from infodist.reward_quality import build_ensemble, ensemble_state, proximity_full_grid
 
 USAGE = (

@@ -18,11 +18,11 @@ from typing import Any
 import torch
 
 from infodist.analysis.reward_probe import RewardQualityProbe
-from infodist.checkpoint import load_checkpoint
 from infodist.cli import int_arg, run_command
 from infodist.errors import InfodistError
-from infodist.policy import model_from_checkpoint
-from infodist.proximity import ProximityEnsemble
+from infodist.loop.checkpoint import load_checkpoint
+from infodist.loop.policy import model_from_checkpoint
+from infodist.methods.infodist.ensemble import ProximityEnsemble
 
 USAGE = (
     "usage: python -m infodist.reward_quality checkpoint=PATH [env=NAME] [layouts=50] "
@@ -84,7 +84,7 @@ def measure_checkpoint(
     }
     result.update(probe.measure(learned, lam, goal, model))
     # The chance line: the run's own initial ensemble (same seed offset as the hook's).
-    from infodist.methods.infodist import ENSEMBLE_SEED
+    from infodist.methods.infodist.hook import ENSEMBLE_SEED
 
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(int(cfg["seed"]) + ENSEMBLE_SEED)

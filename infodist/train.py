@@ -12,7 +12,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from infodist.config import register_schema
 from infodist.errors import InfodistError
-from infodist.run_keys import run_name
+from infodist.runs.keys import run_name
 
 OmegaConf.register_new_resolver("infodist.run_name", run_name, replace=True)
 register_schema()
@@ -20,7 +20,7 @@ register_schema()
 
 def run(cfg: DictConfig) -> dict:
     """Run the job a composed config describes and return its summary."""
-    from infodist.curriculum import run_curriculum
+    from infodist.stages.curriculum import run_curriculum
 
     return run_curriculum(cfg)
 

@@ -8,7 +8,7 @@ view highlighted as minigrid draws it) with the episode, step, action and reward
 below it; an episode's last frame says success or failure. ``sample=true`` samples actions
 instead of taking the argmax. ``proximity=true`` (InfODist checkpoints) adds the learned
 proximity ``f`` of each state and the step's informative reward ``f(s') - f(s) - lam U(s')``.
-Layouts are the evaluation stream of ``seed`` (``infodist.evaluate.episode_seeds``), so
+Layouts are the evaluation stream of ``seed`` (``infodist.loop.evaluation.episode_seeds``), so
 episode k is the layout ``python -m infodist.evaluate`` scores as its k-th.
 """
 
@@ -22,12 +22,12 @@ import numpy as np
 import torch
 from PIL import Image, ImageDraw
 
-from infodist.checkpoint import load_checkpoint
 from infodist.cli import bool_arg, int_arg, run_command
 from infodist.envs import make_env
-from infodist.evaluate import episode_seeds
-from infodist.models import policy_networks
-from infodist.policy import model_from_checkpoint
+from infodist.loop.checkpoint import load_checkpoint
+from infodist.loop.evaluation import episode_seeds
+from infodist.loop.models import policy_networks
+from infodist.loop.policy import model_from_checkpoint
 
 USAGE = (
     "usage: python -m infodist.visualize checkpoint=PATH out=GIF [env=NAME] [episodes=4] "

@@ -12,7 +12,7 @@ import time
 
 import torch
 
-from infodist.models import ConvEncoder, mlp_head
+from infodist.loop.models import ConvEncoder, mlp_head
 
 
 def tmin(f, n: int = 200, r: int = 7) -> float:

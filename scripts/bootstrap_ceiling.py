@@ -3,7 +3,8 @@
 The exact proximity satisfies ``delta ** d(s) = delta * max_a delta ** d(s'_a)``. This trains one
 ``ProximityNet`` with no distance labels at all: on uniformly drawn (reachable state, random
 action) pairs of ``--train-layouts`` layouts it regresses ``f(s)`` to ``delta * f_target(s')``
-(1 at the goal, 0 after a death) with an upper-expectile loss (``infodist.proximity``), a
+(1 at the goal, 0 after a death) with an upper-expectile loss
+(``infodist.methods.infodist.ensemble``), a
 target copy synced every ``--sync`` steps, and scores it on 50 other layouts. It is the
 best case of ``method.proximity_loss=bootstrap`` (every transition available, unlimited
 steps); the online hook sees only the student's transitions and a few steps per iteration.
@@ -27,7 +28,7 @@ from infodist.analysis.reward_quality import summarize
 from infodist.envs.multiroom import STEPS_PER_ROOM
 from infodist.envs.registry import SPECS
 from infodist.envs.state_graph import NUM_ACTIONS_MODELLED
-from infodist.proximity import ProximityEnsemble, expectile_loss
+from infodist.methods.infodist.ensemble import ProximityEnsemble, expectile_loss
 
 
 def main() -> None:

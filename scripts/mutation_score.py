@@ -23,7 +23,7 @@ LINE = re.compile(r"^\s*(?P<name>[\w.ǁ]+)__mutmut_\d+: (?P<status>.+?)\s*$")
 
 
 def module_of(name: str) -> str:
-    """``infodist.proximity.xǁProximityNetǁforward`` -> ``infodist/proximity.py``."""
+    """``infodist.runs.scores.x_iqm__mutmut_1`` -> ``infodist/runs/scores.py``."""
     parts = name.split(".")
     while parts and (parts[-1].startswith("x_") or parts[-1].startswith("xǁ")):
         parts.pop()
@@ -40,8 +40,19 @@ EQUIVALENT = (
 )
 
 
+def mutant_diff(mutant: str, mutmut: str) -> str:
+    """The mutant's diff, read in-process from ``mutants/`` (``mutmut show`` per survivor,
+    the fallback, re-reads every mutant file: minutes per call on this codebase)."""
+    try:
+        from mutmut.mutation.diff_apply import get_diff_for_mutant
+
+        return get_diff_for_mutant(mutant, path=module_of(mutant))
+    except Exception:  # noqa: BLE001 - another mutmut version: ask its CLI
+        return subprocess.run([mutmut, "show", mutant], capture_output=True, text=True).stdout
+
+
 def classify(mutant: str, mutmut: str) -> str:
-    diff = subprocess.run([mutmut, "show", mutant], capture_output=True, text=True).stdout
+    diff = mutant_diff(mutant, mutmut)
     changed = [line for line in diff.splitlines() if line.startswith("+ ")]
     for kind, pattern in EQUIVALENT:
         if changed and all(pattern.search(line) for line in changed):

@@ -18,9 +18,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-from infodist.cache import prepare
 from infodist.config import compose
-from infodist.trainer import Trainer
+from infodist.loop.trainer import Trainer
+from infodist.stages.cache import prepare
 
 
 def main(overrides: list[str]) -> None:

@@ -22,7 +22,7 @@ from infodist.analysis.reward_probe import random_visits, score_ensemble
 from infodist.analysis.reward_quality import exact_proximity, summarize
 from infodist.envs.multiroom import STEPS_PER_ROOM
 from infodist.envs.registry import SPECS
-from infodist.proximity import ProximityEnsemble, ensemble_mse
+from infodist.methods.infodist.ensemble import ProximityEnsemble, ensemble_mse
 
 
 def on_shortest_path(graph) -> np.ndarray:
@@ -38,7 +38,7 @@ def on_shortest_path(graph) -> np.ndarray:
 
 def demo_data(args: argparse.Namespace, full: bool) -> tuple[torch.Tensor, torch.Tensor]:
     """InfODist's expert data: successful episodes and their discounted targets."""
-    from infodist.demonstrations import (
+    from infodist.methods.infodist.demonstrations import (
         OracleDemonstrator,
         TeacherDemonstrator,
         collect_demonstrations,

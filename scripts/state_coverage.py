@@ -65,8 +65,8 @@ def main() -> None:
         }
     )
     if args.checkpoint:
-        from infodist.checkpoint import load_checkpoint
-        from infodist.policy import model_from_checkpoint
+        from infodist.loop.checkpoint import load_checkpoint
+        from infodist.loop.policy import model_from_checkpoint
 
         state = load_checkpoint(args.checkpoint)
         model = model_from_checkpoint(state)

@@ -23,10 +23,10 @@ from typing import Any
 
 import torch
 
-from infodist.cache import prepare
 from infodist.config import compose
-from infodist.ppo import make_minibatch_buffer, ppo_update
-from infodist.trainer import Trainer, trainable_frames
+from infodist.loop.ppo import make_minibatch_buffer, ppo_update
+from infodist.loop.trainer import Trainer, trainable_frames
+from infodist.stages.cache import prepare
 
 WARMUP = 2
 

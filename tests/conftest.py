@@ -138,7 +138,7 @@ def one_torch_thread():
 def train_then_resume(make_cfg, run_dir: Path, *overrides: str, frames: int = 384) -> dict:
     """Train a tiny run, then extend it to ``frames`` from its checkpoint; returns the
     resumed run's summary after checking it really resumed."""
-    from infodist.trainer import Trainer
+    from infodist.loop.trainer import Trainer
 
     Trainer(make_cfg(*overrides, run_dir=run_dir)).train()
     resumed = Trainer(make_cfg(*overrides, f"total_frames={frames}", run_dir=run_dir))
@@ -153,9 +153,9 @@ def fake_infodist_checkpoint(
 ):
     """An InfODist-shaped checkpoint (random 7x7 policy, 2-member ensemble) for the commands
     that read one (reward_quality, proximity_map, visualize, report --gifs)."""
-    from infodist.models import make_actor_critic
-    from infodist.proximity import ProximityEnsemble
-    from infodist.vector_env import NUM_ACTIONS
+    from infodist.envs.vector_env import NUM_ACTIONS
+    from infodist.loop.models import make_actor_critic
+    from infodist.methods.infodist.ensemble import ProximityEnsemble
 
     torch.manual_seed(0)
     model = make_actor_critic((7, 7, 3), NUM_ACTIONS)
@@ -186,8 +186,8 @@ def fake_infodist_checkpoint(
 def teacher(tmp_path_factory):
     """A 256-frame plain-PPO checkpoint on the one-room task: a real trained policy whose
     sampled actions still solve some episodes (InfODist's teacher, JSRL's guide)."""
-    from infodist.run_files import CHECKPOINT_NAME
-    from infodist.trainer import Trainer
+    from infodist.loop.trainer import Trainer
+    from infodist.runs.files import CHECKPOINT_NAME
 
     run_dir = tmp_path_factory.mktemp("teacher")
     Trainer(compose([*TINY, f"run_dir={run_dir}", "env=multiroom_n1"])).train()

@@ -87,8 +87,8 @@ def test_analysis_hooks_only_observe(make_cfg, tmp_path):
     of the training run itself."""
     import csv
 
-    from infodist.cache import prepare
-    from infodist.trainer import Trainer
+    from infodist.loop.trainer import Trainer
+    from infodist.stages.cache import prepare
 
     def metrics(run_dir, *overrides):
         Trainer(prepare(make_cfg("total_frames=512", *overrides, run_dir=run_dir))).train()

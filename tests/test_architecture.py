@@ -9,10 +9,20 @@ from pathlib import Path
 
 from tests.conftest import ROOT
 
-PACKAGES = ("infodist", "transforms", "losses")
+PACKAGES = ("infodist",)
 #: What the loop's components may not import: the loop itself and the layers above it.
-UPWARD = ("infodist.trainer", "infodist.cache", "infodist.curriculum", "infodist.train")
-COMPONENTS = ("infodist.methods", "infodist.analysis", "transforms", "losses")
+UPWARD = (
+    "infodist.loop.trainer",
+    "infodist.stages.cache",
+    "infodist.stages.curriculum",
+    "infodist.train",
+)
+COMPONENTS = (
+    "infodist.methods",
+    "infodist.analysis",
+    "infodist.transforms",
+    "infodist.losses",
+)
 
 
 def module_name(path: Path) -> str:
@@ -45,6 +55,22 @@ def test_components_never_import_the_loop_or_the_stage_layer():
         module: sorted(i for i in imports if i in UPWARD)
         for module, imports in import_graph().items()
         if module.startswith(COMPONENTS)
+    }
+    assert {m: i for m, i in offending.items() if i} == {}
+
+
+#: The generic layers: the PPO loop and its collection, the envs, the run files and scores.
+GENERIC = ("infodist.loop", "infodist.envs", "infodist.runs")
+PLUGGED_IN = ("infodist.methods", "infodist.analysis", "infodist.transforms", "infodist.losses")
+
+
+def test_the_loop_and_the_envs_know_no_method_or_analysis():
+    """Methods and analyses reach the loop only through the config (hooks, transforms, a
+    loss factory); the vector env steps whatever wrappers a hook declares."""
+    offending = {
+        module: sorted(i for i in imports if i.startswith(PLUGGED_IN))
+        for module, imports in import_graph().items()
+        if module.startswith(GENERIC)
     }
     assert {m: i for m, i in offending.items() if i} == {}
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from infodist.trainer import Trainer
+from infodist.loop.trainer import Trainer
 
 BASELINES = {
     "distill": ("initial_frames", "phase_frames"),

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from infodist.cache import stage_key
 from infodist.config import compose
+from infodist.stages.cache import stage_key
 
 BASE = ("method=sparse", "env=multiroom_n2", "seed=0", "run_dir=/tmp/infodist-key-test")
 
@@ -55,8 +55,31 @@ def test_method_settings_are_part_of_the_key():
 
 def test_a_results_version_bump_changes_the_key(monkeypatch):
     """Stages cached by code that computed something else are not reused."""
-    import infodist.cache as cache
+    import infodist.stages.cache as cache
 
     before = key()
     monkeypatch.setattr(cache, "RESULTS_VERSION", cache.RESULTS_VERSION + 1)
     assert key() != before
+
+
+def test_a_cached_stage_is_reused_only_while_its_checkpoint_holds_it(make_cfg, tmp_path):
+    """A finished stage is reused as is; one whose checkpoint is gone or unreadable is
+    trained again (the unreadable file kept aside), never reported finished from its summary."""
+    from infodist.loop.checkpoint import load_checkpoint
+    from infodist.runs.files import CHECKPOINT_NAME, SUMMARY_NAME
+    from infodist.stages.cache import cached_stage
+
+    cfg = make_cfg("env=multiroom_n1", f"cache_dir={tmp_path / 'cache'}")
+    run_dir = cached_stage(cfg, "teachers")
+    summary = (run_dir / SUMMARY_NAME).stat().st_mtime_ns
+    assert cached_stage(cfg, "teachers") == run_dir
+    assert (run_dir / SUMMARY_NAME).stat().st_mtime_ns == summary  # reused, not retrained
+
+    (run_dir / CHECKPOINT_NAME).write_bytes(b"not a checkpoint")
+    assert cached_stage(cfg, "teachers") == run_dir
+    assert (run_dir / "checkpoint.pt.corrupt").read_bytes() == b"not a checkpoint"
+    assert load_checkpoint(run_dir / CHECKPOINT_NAME)["frames"] >= 256
+
+    (run_dir / CHECKPOINT_NAME).unlink()
+    cached_stage(cfg, "teachers")
+    assert load_checkpoint(run_dir / CHECKPOINT_NAME)["frames"] >= 256

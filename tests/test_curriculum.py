@@ -8,14 +8,14 @@ import json
 import pytest
 from omegaconf import OmegaConf
 
-from infodist.cache import cached_stage
-from infodist.checkpoint import load_checkpoint
-from infodist.curriculum import best_source, run_curriculum, source_config
 from infodist.errors import InfodistError
-from infodist.evaluate import evaluate_greedy
-from infodist.policy import load_policy
-from infodist.run_files import CHECKPOINT_NAME
-from infodist.trainer import Trainer
+from infodist.loop.checkpoint import load_checkpoint
+from infodist.loop.evaluation import evaluate_greedy
+from infodist.loop.policy import load_policy
+from infodist.loop.trainer import Trainer
+from infodist.runs.files import CHECKPOINT_NAME
+from infodist.stages.cache import cached_stage
+from infodist.stages.curriculum import best_source, run_curriculum, source_config
 from tests.conftest import run_module
 
 CURRICULUM = (
@@ -113,7 +113,7 @@ def test_multirun_sweep_of_two_tiny_jobs(tmp_path):
 
 
 def test_transfer_budgets_and_ppo_overrides(make_cfg):
-    from infodist.curriculum import transfer_config
+    from infodist.stages.curriculum import transfer_config
 
     cfg = make_cfg(
         "env=multiroom_key",
@@ -135,7 +135,7 @@ def test_transfer_initial_weights_are_the_best_sources_checkpoint(make_cfg, tmp_
     "last" passes): the transfer model starts from exactly that checkpoint's weights."""
     import torch
 
-    import infodist.curriculum as curriculum
+    import infodist.stages.curriculum as curriculum
 
     runs = []
     for seed in range(3):

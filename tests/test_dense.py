@@ -6,10 +6,10 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from infodist.hooks import TrainingHook
-from infodist.trainer import Trainer
+from infodist.loop.hooks import TrainingHook
+from infodist.loop.trainer import Trainer
+from infodist.transforms.dense_noise import REWARD_KEY, GaussianRewardNoise
 from tests.conftest import train_then_resume
-from transforms.dense_noise import REWARD_KEY, GaussianRewardNoise
 
 
 def zero_rewards(n: int = 4, steps: int = 32) -> TensorDict:

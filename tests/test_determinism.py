@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 import torch
 
-from infodist.checkpoint import load_checkpoint
-from infodist.run_files import CHECKPOINT_NAME
-from infodist.trainer import Trainer
+from infodist.loop.checkpoint import load_checkpoint
+from infodist.loop.trainer import Trainer
+from infodist.runs.files import CHECKPOINT_NAME
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDict
 
-from infodist.episodes import EpisodeSplitter
+from infodist.methods.infodist.episodes import EpisodeSplitter
 
 
 def batch(obs, next_obs, done, success, terminated=None) -> TensorDict:

@@ -11,10 +11,10 @@ import torch
 from tensordict import TensorDict
 
 from infodist.envs import make_env
-from infodist.evaluate import episode_seeds, evaluate_greedy
-from infodist.models import OBS_KEY, make_actor_critic
-from infodist.policy import GreedyPolicy
-from infodist.trainer import Trainer
+from infodist.loop.evaluation import episode_seeds, evaluate_greedy
+from infodist.loop.models import OBS_KEY, make_actor_critic
+from infodist.loop.policy import GreedyPolicy
+from infodist.loop.trainer import Trainer
 
 
 def observation_policy(obs: np.ndarray) -> np.ndarray:

@@ -6,10 +6,11 @@ import pytest
 import torch
 
 from infodist.errors import ConfigError
-from infodist.experience_graph import ExperienceGraph
-from infodist.methods.infodist import InfODistHook
-from infodist.proximity import ProximityEnsemble, bootstrap_targets, expectile_loss
-from infodist.state_buffer import BOOTSTRAP, DEAD, GOAL, TransitionBuffer
+from infodist.methods.infodist.buffers import BOOTSTRAP, DEAD, GOAL, TransitionBuffer
+from infodist.methods.infodist.ensemble import ProximityEnsemble, bootstrap_targets, expectile_loss
+from infodist.methods.infodist.experience_graph import ExperienceGraph
+from infodist.methods.infodist.hook import InfODistHook
+from infodist.methods.infodist.settings import InfODistSettings
 
 
 def states(*values: int) -> torch.Tensor:
@@ -107,11 +108,11 @@ def test_bootstrap_targets_and_expectile_loss():
 )
 def test_bad_label_settings_are_clear_config_errors(kwargs, message):
     with pytest.raises(ConfigError, match=message):
-        InfODistHook("multiroom_n1", **kwargs)
+        InfODistHook(InfODistSettings(**kwargs), "multiroom_n1")
 
 
 def test_state_buffer_is_a_fifo_of_the_last_capacity_states():
-    from infodist.state_buffer import StateBuffer
+    from infodist.methods.infodist.buffers import StateBuffer
 
     with pytest.raises(ValueError, match="capacity must be positive, got 0"):
         StateBuffer(0, (1,))

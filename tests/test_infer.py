@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import torch
 
-from infodist.checkpoint import load_checkpoint
-from infodist.models import FEATURES_KEY, make_actor_critic
-from infodist.ppo import PPOConfig
-from infodist.trainer import Trainer
-from losses.infer import infer_penalty, make_infer_loss
+from infodist.loop.checkpoint import load_checkpoint
+from infodist.loop.models import FEATURES_KEY, make_actor_critic
+from infodist.loop.ppo import PPOConfig
+from infodist.loop.trainer import Trainer
+from infodist.losses.infer import infer_penalty, make_infer_loss
 from tests.conftest import ppo_minibatch as ppo_batch
 from tests.conftest import train_then_resume
 

@@ -6,27 +6,27 @@ import csv
 
 import pytest
 import torch
-from hydra.utils import instantiate
 from tensordict import TensorDict
 
-from infodist.checkpoint import load_checkpoint
 from infodist.config import compose
-from infodist.demonstrations import (
+from infodist.envs import make_env
+from infodist.envs.oracle import shortest_actions
+from infodist.errors import InfodistError
+from infodist.loop.checkpoint import load_checkpoint
+from infodist.loop.trainer import Trainer, make_method
+from infodist.methods.infodist.demonstrations import (
     OracleDemonstrator,
     TeacherDemonstrator,
     collect_demonstrations,
     demonstration_targets,
     load_or_collect,
 )
-from infodist.envs import make_env
-from infodist.envs.oracle import shortest_actions
-from infodist.methods.infodist import InfODistHook
-from infodist.proximity import proximity_targets
-from infodist.run_files import CHECKPOINT_NAME
-from infodist.trainer import Trainer, make_method
+from infodist.methods.infodist.ensemble import proximity_targets
+from infodist.methods.infodist.hook import InfODistHook
+from infodist.runs.files import CHECKPOINT_NAME
+from infodist.transforms.informative_reward import ProximityReward, UncertaintyPenalty
+from infodist.transforms.return_normalization import ReturnNormalization
 from tests.conftest import TINY
-from transforms.proximity import ProximityReward, UncertaintyPenalty
-from transforms.return_normalization import ReturnNormalization
 
 #: A one-room task: a barely trained teacher's sampled actions still solve some episodes.
 SMALL = (
@@ -54,7 +54,7 @@ def test_method_keys_reach_the_hook_and_transforms_share_the_ensemble(tmp_path):
         "method.demonstrator=oracle",
         "method.buffer_size=50",
     )
-    hook = instantiate(cfg.method.hooks[0])
+    hook = InfODistHook.from_config(cfg)
     assert isinstance(hook, InfODistHook)
     assert (hook.delta, hook.lam, len(hook.ensemble.members)) == (0.9, 0.0, 2)
     assert hook.success_buffer.capacity == 50 and hook.demonstrator == "oracle"
@@ -66,7 +66,7 @@ def test_method_keys_reach_the_hook_and_transforms_share_the_ensemble(tmp_path):
 
 
 def test_student_successes_get_discounted_targets_and_failures_zero(tmp_path):
-    hook = instantiate(infodist_cfg(tmp_path, "method.delta=0.8").method.hooks[0])
+    hook = InfODistHook.from_config(infodist_cfg(tmp_path, "method.delta=0.8"))
     steps = 5
     obs = torch.arange(2 * steps, dtype=torch.uint8).reshape(2, steps, 1, 1, 1)
     obs = obs.expand(2, steps, 7, 7, 3).clone()
@@ -102,7 +102,7 @@ def test_oracle_demonstrations_are_shortest_paths_and_cached(tmp_path):
     assert torch.equal(targets[last], torch.ones(3))
     # Oracle plans are shortest: each episode has one more state than the plan has steps.
     env = make_env("multiroom_n2")
-    from infodist.demonstrations import demo_layout_seeds
+    from infodist.methods.infodist.demonstrations import demo_layout_seeds
 
     for episode, layout in enumerate(demo_layout_seeds(0, 3)):
         env.reset(seed=layout)
@@ -111,6 +111,12 @@ def test_oracle_demonstrations_are_shortest_paths_and_cached(tmp_path):
     saved = load_or_collect(path, lambda: demos)
     again = load_or_collect(path, lambda: pytest.fail("the cached file should be reused"))
     assert torch.equal(saved.get("observation"), again.get("observation"))
+    # a stored file is checked before use: other states' shape or an unreadable file stop
+    with pytest.raises(InfodistError, match=r"shape \(7, 7, 3\), not the \(13, 13, 3\)"):
+        load_or_collect(path, lambda: demos, state_shape=(13, 13, 3))
+    path.write_bytes(b"truncated")
+    with pytest.raises(InfodistError, match="unreadable"):
+        load_or_collect(path, lambda: demos, state_shape=(7, 7, 3))
 
 
 def test_teacher_demonstrations_keep_only_successes(teacher):
@@ -171,7 +177,7 @@ def test_hook_state_dict_round_trip(tmp_path, teacher):
     trainer = Trainer(cfg)
     trainer.train()
     source = trainer.method.hooks[0]
-    copy = instantiate(cfg.method.hooks[0])
+    copy = InfODistHook.from_config(cfg)
     copy.load_state_dict(source.state_dict())
     obs = source.failure_buffer.obs[:8]
     assert torch.equal(copy.ensemble(obs), source.ensemble(obs))
@@ -230,10 +236,8 @@ def test_constant_f_control_never_trains_the_ensemble(tmp_path, teacher):
 def _hook_with_synthetic_data(tmp_path, *overrides):
     """A hook whose demos and buffers hold two kinds of 7x7 states: 'near' (all cells 8)
     labelled as successes and 'far' (all cells 2) as failures."""
-    hook = instantiate(
-        infodist_cfg(
-            tmp_path, "method.ensemble_size=2", "method.quality_layouts=0", *overrides
-        ).method.hooks[0]
+    hook = InfODistHook.from_config(
+        infodist_cfg(tmp_path, "method.ensemble_size=2", "method.quality_layouts=0", *overrides)
     )
     near = torch.full((64, 7, 7, 3), 8, dtype=torch.uint8)
     far = torch.full((64, 7, 7, 3), 2, dtype=torch.uint8)
@@ -287,13 +291,13 @@ def test_configured_goal_rule_and_penalty_reach_the_transforms(tmp_path):
 
 def test_demonstration_files_of_different_state_kinds_never_collide(tmp_path):
     """A full-grid run's oracle demos must not be loaded by a 7x7 run (and vice versa)."""
-    from infodist.demonstrations import demonstrations_path
+    from infodist.methods.infodist.demonstrations import demonstrations_path
 
     view = demonstrations_path(tmp_path, "multiroom_n2", "oracle", "greedy", 200, 0)
     full = demonstrations_path(tmp_path, "multiroom_n2", "oracle", "greedy", 200, 0, "full")
     assert view != full and view.name == "demos-multiroom_n2-oracle-n200-seed0.pt"
     hooks = [
-        instantiate(infodist_cfg(tmp_path, *o).method.hooks[0])
+        InfODistHook.from_config(infodist_cfg(tmp_path, *o))
         for o in ((), ("env.full_obs=true",), ("method.proximity_obs=full",))
     ]
     assert [h.full_grid for h in hooks] == [False, True, True]
@@ -311,7 +315,7 @@ def test_logged_reward_quality_is_the_probes_score_of_the_ensemble(tmp_path, tea
     Trainer(cfg).train()
     (row,) = read_metrics(run_dir)
     state = load_checkpoint(run_dir / CHECKPOINT_NAME)
-    hook = instantiate(cfg.method.hooks[0])
+    hook = InfODistHook.from_config(cfg)
     hook.ensemble.load_state_dict(state["hooks"][0]["ensemble"])
     probe = RewardQualityProbe("multiroom_n1", 3, 0, False, False)
     expected = probe.measure(hook.ensemble, hook.lam, hook.goal_proximity)
@@ -320,7 +324,7 @@ def test_logged_reward_quality_is_the_probes_score_of_the_ensemble(tmp_path, tea
 
 
 def test_checkpoint_holds_the_ensemble_once_and_older_checkpoints_resume(tmp_path, teacher):
-    from infodist.checkpoint import atomic_torch_save
+    from infodist.loop.checkpoint import atomic_torch_save
 
     run_dir = tmp_path / "run"
     overrides = (f"method.teacher={teacher}", *SMALL, "method.min_failures=16")
@@ -393,7 +397,7 @@ def test_graph_labels_come_from_the_student_episodes_on_the_full_grid(tmp_path, 
 
 
 def test_logged_proximity_losses_are_the_means_over_the_rounds_steps(tmp_path, monkeypatch):
-    import infodist.methods.infodist as module
+    import infodist.methods.infodist.hook as module
 
     torch.manual_seed(0)
     hook, _, _ = _hook_with_synthetic_data(
@@ -423,7 +427,7 @@ def test_logged_proximity_losses_are_the_means_over_the_rounds_steps(tmp_path, m
 def test_reward_quality_is_measured_on_its_schedule(tmp_path, every, measured):
     from types import SimpleNamespace
 
-    hook = instantiate(infodist_cfg(tmp_path, "method.quality_layouts=1").method.hooks[0])
+    hook = InfODistHook.from_config(infodist_cfg(tmp_path, "method.quality_layouts=1"))
     hook.quality_every_frames = every
     calls = []
     hook.reward_quality = lambda ctx: calls.append(ctx.frames) or {"analysis/reward_x": 1.0}
@@ -432,7 +436,7 @@ def test_reward_quality_is_measured_on_its_schedule(tmp_path, every, measured):
         metrics = hook.before_update(batch, SimpleNamespace(frames=frames, model=None))
         assert ("analysis/reward_x" in metrics) == (frames in measured)
     assert calls == measured
-    restored = instantiate(infodist_cfg(tmp_path, "method.quality_layouts=1").method.hooks[0])
+    restored = InfODistHook.from_config(infodist_cfg(tmp_path, "method.quality_layouts=1"))
     restored.load_state_dict(hook.state_dict())
     assert restored.next_quality_frames == hook.next_quality_frames
 
@@ -446,14 +450,14 @@ def test_reward_quality_is_measured_on_its_schedule(tmp_path, every, measured):
 )
 def test_label_state_round_trips_through_the_hook(tmp_path, overrides):
     cfg = infodist_cfg(tmp_path, "method.ensemble_size=2", "method.quality_layouts=0", *overrides)
-    hook = instantiate(cfg.method.hooks[0])
+    hook = InfODistHook.from_config(cfg)
     shape = hook.ensemble.obs_shape
     episode = torch.randint(0, 9, (5, *shape), dtype=torch.uint8)
     if hook.transitions is not None:
         hook.transitions.add_episode(episode, success=True, terminated=True)
     else:
         hook.graph.add_episode(episode, success=True)
-    copy = instantiate(cfg.method.hooks[0])
+    copy = InfODistHook.from_config(cfg)
     copy.load_state_dict(hook.state_dict())
     if hook.transitions is not None:
         assert len(copy.transitions) == 4

@@ -9,13 +9,13 @@ import torch
 import torch.nn.functional as F
 from tensordict import TensorDict
 
-from infodist.checkpoint import load_checkpoint
-from infodist.hooks import TrainingHook
+from infodist.loop.checkpoint import load_checkpoint
+from infodist.loop.hooks import TrainingHook
+from infodist.loop.models import make_actor_critic
+from infodist.loop.ppo import PPOConfig, loss_total
+from infodist.loop.trainer import Trainer
+from infodist.losses.distillation import STUDENT_KEY, make_iter_loss
 from infodist.methods.iter import ITERSchedule, distill_alpha, phase_at
-from infodist.models import make_actor_critic
-from infodist.ppo import PPOConfig, loss_total
-from infodist.trainer import Trainer
-from losses.iter import STUDENT_KEY, make_iter_loss
 from tests.conftest import collected_batch, critic_values, reference_gae
 
 #: 128-frame batches (conftest TINY): phase 0 = updates 1-2, phase 1 = 3-4, phase 2 = 5-6.

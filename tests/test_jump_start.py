@@ -10,15 +10,15 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torchrl.envs import TransformedEnv
 
-from infodist.cache import prepare
 from infodist.config import compose
+from infodist.envs.vector_env import MiniGridVecEnv
 from infodist.errors import ConfigError
-from infodist.hooks import TRAIN_MASK_KEY, TrainingHook
-from infodist.models import make_actor_critic
-from infodist.trainer import Trainer, trainable_frames
-from infodist.vector_env import MiniGridVecEnv
+from infodist.loop.hooks import TRAIN_MASK_KEY, TrainingHook
+from infodist.loop.models import make_actor_critic
+from infodist.loop.trainer import Trainer, trainable_frames
+from infodist.stages.cache import prepare
+from infodist.transforms.jump_start import GUIDE_STEP_KEY, JumpStartRollIn, update_horizon
 from tests.conftest import TINY
-from transforms.jump_start import GUIDE_STEP_KEY, JumpStartRollIn, update_horizon
 
 NO_OP = 6  # MiniGrid's "done" action: leaves the agent where it is
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from infodist.models import ConvEncoder, mlp_head
+from infodist.loop.models import ConvEncoder, mlp_head
 
 
 @pytest.mark.parametrize("shape", [(7, 7, 3), (13, 13, 3), (9, 9, 3)])

@@ -7,8 +7,8 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torchrl.objectives import ClipPPOLoss
 
-from infodist.models import make_actor_critic
-from infodist.ppo import PPOConfig, loss_total, make_gae, make_ppo_loss
+from infodist.loop.models import make_actor_critic
+from infodist.loop.ppo import PPOConfig, loss_total, make_gae, make_ppo_loss
 from tests.conftest import collected_batch, critic_values, ppo_minibatch, reference_gae
 
 

@@ -8,7 +8,7 @@ import pytest
 
 from infodist.config import progress_mode
 from infodist.errors import ConfigError
-from infodist.progress import LineProgress, make_progress
+from infodist.loop.progress import LineProgress, make_progress
 
 
 class _Terminal(io.StringIO):

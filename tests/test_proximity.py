@@ -12,23 +12,23 @@ from torchrl.envs.utils import check_env_specs
 
 from infodist.envs import make_env
 from infodist.envs.oracle import shortest_actions
-from infodist.episodes import EpisodeSplitter
-from infodist.proximity import (
+from infodist.envs.vector_env import MiniGridVecEnv
+from infodist.methods.infodist.buffers import StateBuffer
+from infodist.methods.infodist.ensemble import (
     ProximityEnsemble,
     ensemble_mse,
     make_proximity_optimizer,
     paired_mse,
     proximity_targets,
 )
-from infodist.state_buffer import StateBuffer
-from infodist.vector_env import MiniGridVecEnv
-from transforms.proximity import (
+from infodist.methods.infodist.episodes import EpisodeSplitter
+from infodist.transforms.informative_reward import (
     MEMBERS_KEY,
     ProximityReward,
     UncertaintyPenalty,
     batch_predictions,
 )
-from transforms.return_normalization import ReturnNormalization
+from infodist.transforms.return_normalization import ReturnNormalization
 
 OBS = (7, 7, 3)
 
@@ -357,7 +357,7 @@ def test_state_buffer_is_fifo_and_round_trips():
 
 
 def test_hindsight_steps_cut_the_episodes_loops():
-    from infodist.proximity import hindsight_steps, hindsight_targets
+    from infodist.methods.infodist.ensemble import hindsight_steps, hindsight_targets
 
     # states as ids: 0 -> 1 -> 2 -> 1 -> 3 (goal): the detour through 2 is cut for 0 and 1
     states = torch.tensor([0, 1, 2, 1, 3], dtype=torch.uint8).reshape(5, 1, 1, 1)
@@ -372,7 +372,7 @@ def test_hindsight_steps_cut_the_episodes_loops():
 
 def test_hindsight_steps_on_full_observations_and_bad_deltas():
     """States are whole [H, W, C] observations: equal ones are one node, however shaped."""
-    from infodist.proximity import hindsight_steps, hindsight_targets
+    from infodist.methods.infodist.ensemble import hindsight_steps, hindsight_targets
 
     a, b, c, goal = (torch.full((2, 2, 3), v, dtype=torch.uint8) for v in (1, 2, 3, 9))
     b2 = b.clone()

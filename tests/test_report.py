@@ -12,6 +12,7 @@ import pytest
 from PIL import Image
 
 from infodist import report
+from infodist.runs import read, tables
 from tests.conftest import run_module
 
 METHODS = ("infodist", "sparse")
@@ -138,7 +139,7 @@ def test_final_success_falls_back_to_summary(tmp_path):
     run_dir = write_run(
         tmp_path / "run", base_summary("sparse", "multiroom_key", 0, "transfer", 0.42), rows
     )
-    assert report.final_success(report.load_run(run_dir)) == pytest.approx(0.42)
+    assert tables.final_success(read.load_run(run_dir)) == pytest.approx(0.42)
 
 
 # -- the report end to end ----------------------------------------------------------------
@@ -170,7 +171,7 @@ def test_report_files_and_numbers(multirun, tmp_path):
         assert_png(out / name)
 
     table = pd.read_csv(out / "results.csv")
-    assert list(table.columns) == list(report.CSV_COLUMNS)
+    assert list(table.columns) == list(tables.CSV_COLUMNS)
     assert list(zip(table["method"], table["target"], strict=True)) == [
         ("infodist", "multiroom_n3"),
         ("infodist", "multiroom_key"),
@@ -218,7 +219,7 @@ def test_cli_writes_default_report_dir(multirun):
     assert_png(multirun / "report" / "transfer.png")
     # a later report must not read an earlier one's dir as runs
     (multirun / "report" / "summary.json").write_text("{}")
-    assert all("report" not in p.parts for p in report.find_summaries(multirun))
+    assert all("report" not in p.parts for p in read.find_summaries(multirun))
 
 
 def test_only_source_runs(tmp_path, capsys):

@@ -7,7 +7,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs.transforms.rnd import RunningMeanStd
 
-from transforms.return_normalization import ReturnNormalization
+from infodist.transforms.return_normalization import ReturnNormalization
 
 GAMMA = 0.9
 

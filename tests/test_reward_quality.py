@@ -21,9 +21,9 @@ from infodist.analysis.reward_quality import (
 from infodist.envs import make_env
 from infodist.envs.oracle import shortest_actions
 from infodist.envs.state_graph import UNREACHABLE, build_state_graph
-from infodist.models import make_actor_critic
-from infodist.proximity import AgentFrame, ProximityEnsemble, onehot_cells
-from infodist.vector_env import FULL_GRID_KEY, NUM_ACTIONS, MiniGridVecEnv
+from infodist.envs.vector_env import FULL_GRID_KEY, NUM_ACTIONS, MiniGridVecEnv
+from infodist.loop.models import make_actor_critic
+from infodist.methods.infodist.ensemble import AgentFrame, ProximityEnsemble, onehot_cells
 from tests.conftest import fake_infodist_checkpoint, run_module
 
 HORIZON = 40
@@ -245,7 +245,7 @@ def test_probe_chance_line_is_near_chance(graphs):
 
 @pytest.mark.parametrize("kind", ["onehot", "agent_onehot"])
 def test_onehot_inputs_compute_the_im2col_reference(kind, graphs):
-    from infodist.proximity import ProximityNet
+    from infodist.methods.infodist.ensemble import ProximityNet
 
     torch.manual_seed(0)
     net = ProximityNet((13, 13, 3), input_kind=kind)

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from infodist.rollout import sample_categorical
-from infodist.trainer import Trainer
+from infodist.loop.rollout import sample_categorical
+from infodist.loop.trainer import Trainer
 
 
 def collect(
@@ -95,7 +95,7 @@ def test_env_workers_give_the_same_batches(make_cfg, envs, workers, pipeline, at
 
 
 def test_pipelined_raw_rate_steps_every_shard():
-    from infodist.vector_env import make_gym_vector_env, random_action_rate
+    from infodist.envs.vector_env import make_gym_vector_env, random_action_rate
 
     vec = make_gym_vector_env("multiroom_n1", 4, 1, pipeline=True)
     assert vec.shards == [(0, 2), (2, 4)]

@@ -1,5 +1,5 @@
 """One list of result-neutral keys: the run dir's name, the stage cache key and the resume check
-agree on it (infodist/run_keys.py)."""
+agree on it (infodist/runs/keys.py)."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ import json
 
 import pytest
 
-from infodist.cache import stage_key
 from infodist.config import compose
-from infodist.run_keys import RESULT_NEUTRAL_KEYS, is_result_neutral, run_name
-from infodist.trainer import comparable_config
+from infodist.loop.trainer import comparable_config
+from infodist.runs.keys import RESULT_NEUTRAL_KEYS, is_result_neutral, run_name
+from infodist.stages.cache import stage_key
 from tests.conftest import TINY, run_module
 
 #: The tiny job, as a user would type it (torch_threads left at its default: it is varied).

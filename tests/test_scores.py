@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
-from infodist.scores import auc, iqm, stratified_bootstrap_ci
+from infodist.runs.scores import auc, iqm, stratified_bootstrap_ci
 
 
 def test_iqm_by_hand():

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from infodist.cache import prepare
 from infodist.config import compose
-from infodist.trainer import Trainer
+from infodist.loop.trainer import Trainer
+from infodist.stages.cache import prepare
 
 
 @pytest.mark.slow

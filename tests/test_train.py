@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 from infodist import load_policy
-from infodist.checkpoint import load_checkpoint
 from infodist.errors import CheckpointError
-from infodist.run_files import CHECKPOINT_NAME
-from infodist.trainer import Trainer
+from infodist.loop.checkpoint import load_checkpoint
+from infodist.loop.trainer import Trainer
+from infodist.runs.files import CHECKPOINT_NAME
 from tests.conftest import ROOT, run_module
 
 

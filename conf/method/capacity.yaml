@@ -1,6 +1,6 @@
 # InFeR ("Capacity", Lyle et al. 2022): PPO plus a regression of k linear heads on the
 # critic's penultimate features onto beta x the outputs of the frozen initial network
-# (losses/infer.py). Like the paper, we tuned beta and alpha on M1 for performance
+# (infodist/losses/infer.py). Like the paper, we tuned beta and alpha on M1 for performance
 # comparable to plain PPO (results/baselines/infer_sweep.md): Lyle et al.'s beta = 100
 # (and 175) inflates the shared encoder's output ~10x, saturates the tanh layers and the
 # policy never learns, for every alpha tried; beta = 10, alpha = 0.01 is the strongest
@@ -13,7 +13,7 @@ alpha: 0.01    # weight of the InFeR term, summed over heads, mean over states (
 hooks: []
 batch_transforms: []
 loss:
-  _target_: losses.infer.make_infer_loss
+  _target_: infodist.losses.infer.make_infer_loss
   k: ${method.k}
   beta: ${method.beta}
   alpha: ${method.alpha}

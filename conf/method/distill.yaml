@@ -23,6 +23,6 @@ hooks:
     phase_frames: ${method.phase_frames}
 batch_transforms: []
 loss:
-  _target_: losses.iter.make_iter_loss
+  _target_: infodist.losses.distillation.make_iter_loss
   policy_coef: ${method.policy_coef}
   value_coef: ${method.value_coef}

@@ -7,15 +7,15 @@ source_stage: true
 max_horizon: 10        # R: initial and maximal roll-in length
 guide: null            # checkpoint.pt of the guide; null -> cached sparse teacher of this seed
 guide_frames: 200000   # budget of that cached teacher (plain PPO's default M1 budget)
-needs:                 # produced by the stage layer (infodist.cache.prepare) before training
+needs:                 # produced by the stage layer (infodist.stages.cache.prepare) before training
   teacher:
     frames: ${method.guide_frames}
     into: guide          # the method key its checkpoint path fills, when null
     unless: {max_horizon: 0}  # plain PPO: no guide
 hooks:
-  - _target_: infodist.methods.jump_start.JumpStart
+  - _target_: infodist.methods.jsrl.JumpStart
     max_horizon: ${method.max_horizon}
     guide: ${method.guide}
 batch_transforms: []
 loss:
-  _target_: infodist.ppo.make_ppo_loss
+  _target_: infodist.loop.ppo.make_ppo_loss

@@ -13,7 +13,7 @@ demonstrator: teacher     # teacher | oracle (the exact BFS planner's shortest p
 demo_actions: greedy      # teacher's argmax (greedy) or sampled (sample) actions
 demo_count: 200           # successful episodes kept as expert data
 demo_max_episodes: null   # give up after this many attempts (null: 10 x demo_count)
-needs:                    # produced by the stage layer (infodist.cache.prepare) before training
+needs:                    # produced by the stage layer (infodist.stages.cache.prepare) before training
   teacher:
     frames: ${method.teacher_frames}
     into: teacher         # the method key its checkpoint path fills, when null
@@ -23,7 +23,7 @@ needs:                    # produced by the stage layer (infodist.cache.prepare)
 delta: 0.95               # target of a state T-(t+1) steps before the goal: delta ** (T-(t+1))
 lam: 0.01                 # uncertainty penalty lambda * U(s'); 0 -> plain difference reward
 goal_proximity: 1.0       # f(s') on steps that reach the goal (null: the ensemble's prediction);
-                          # see transforms/proximity.py: the egocentric view hides the goal
+                          # see infodist/transforms/informative_reward.py: the egocentric view hides the goal
 ensemble_size: 5          # K independent nets (encoder + Linear-64-Tanh-Linear-64-Tanh-Linear-1)
 proximity_lr: 0.001       # Adam
 pretrain_epochs: 5        # passes over the expert data before RL
@@ -31,13 +31,12 @@ proximity_epochs: 1       # passes per PPO iteration over the fresh samples belo
 proximity_samples: 128    # success and failure states drawn per PPO iteration (each)
 proximity_batch_size: 128 # minibatch (of each kind) for both pre-training and online updates
 buffer_size: 100000       # student success / failure states kept (FIFO, each). goal_prox: 10,000;
-                          # 100,000 keeps the early, broad failures, and the reward stays more
-                          # informative: sign agreement 0.74 vs 0.63, Spearman 0.64 vs 0.57,
-                          # greedy 0.9 at 75k vs 89k frames (M1, 3 seeds; results/infodist_reward)
+                          # 100,000 keeps the early, broad failures: a more informative reward
+                          # and faster learning on M1 (results/infodist_reward/README.md)
 student_labels: episodes  # episodes (paper) | graph (fewest steps to the goal over all the
                           # student's pooled transitions; full-grid proximity only)
 proximity_loss: paper     # paper (failures -> 0) | bootstrap (student transitions -> delta f(s'),
-                          # an upper expectile; infodist.methods.infodist.PROXIMITY_LOSSES)
+                          # an upper expectile; infodist.methods.infodist.hook.PROXIMITY_LOSSES)
 expectile: 0.9            # tau of the bootstrap loss (0.5: plain regression)
 success_labels: steps     # steps (paper: delta^(T-(t+1))) | hindsight (loops of the episode cut)
 agent_success_fraction: 0.5  # share of the success samples from the student (rest: demos)
@@ -52,44 +51,16 @@ quality_episodes: 4       # sampled student episodes per layout for the visited_
 
 # Divide the reward by a running std of discounted returns (goal_prox's pf_reward_norm: true).
 # Default false here: on M1 the raw reward already has the sparse task's scale (an episode sums
-# to ~f(goal) - f(s_0) = 1 - 0.95^10 ~ 0.4), and with normalisation greedy success reached 0.9
-# later on all three seeds (102k/164k/102k frames vs 61k/143k/82k without; results/infodist_m1).
+# to ~f(goal) - f(s_0) = 1 - 0.95^10 ~ 0.4), and with normalisation the student learned M1 later
+# on all three seeds (results/infodist_m1/results.md).
 reward_norm: false
 
 hooks:
-  - _target_: infodist.methods.infodist.InfODistHook
-    env_name: ${env.name}
-    full_obs: ${env.full_obs}
-    seed: ${seed}
-    gamma: ${gamma}
-    teacher: ${method.teacher}
-    demonstrator: ${method.demonstrator}
-    demo_actions: ${method.demo_actions}
-    demo_count: ${method.demo_count}
-    demo_max_episodes: ${method.demo_max_episodes}
-    delta: ${method.delta}
-    lam: ${method.lam}
-    goal_proximity: ${method.goal_proximity}
-    ensemble_size: ${method.ensemble_size}
-    proximity_lr: ${method.proximity_lr}
-    pretrain_epochs: ${method.pretrain_epochs}
-    proximity_epochs: ${method.proximity_epochs}
-    proximity_samples: ${method.proximity_samples}
-    proximity_batch_size: ${method.proximity_batch_size}
-    buffer_size: ${method.buffer_size}
-    agent_success_fraction: ${method.agent_success_fraction}
-    success_labels: ${method.success_labels}
-    min_failures: ${method.min_failures}
-    reward_norm: ${method.reward_norm}
-    proximity_obs: ${method.proximity_obs}
-    proximity_input: ${method.proximity_input}
-    proximity_head: ${method.proximity_head}
-    quality_layouts: ${method.quality_layouts}
-    quality_episodes: ${method.quality_episodes}
-    quality_every_frames: ${eval.every_frames}
-    proximity_loss: ${method.proximity_loss}
-    student_labels: ${method.student_labels}
-    expectile: ${method.expectile}
+  # Built from this whole node (infodist.methods.infodist.settings.InfODistSettings, checked
+  # once) and the run's env, seed, gamma and eval period: _partial_ entries are called with
+  # the run's config by the trainer.
+  - _target_: infodist.methods.infodist.hook.InfODistHook.from_config
+    _partial_: true
 batch_transforms: []
 loss:
-  _target_: infodist.ppo.make_ppo_loss
+  _target_: infodist.loop.ppo.make_ppo_loss

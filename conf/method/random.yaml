@@ -4,4 +4,4 @@ source_stage: false
 hooks: []
 batch_transforms: []
 loss:
-  _target_: infodist.ppo.make_ppo_loss
+  _target_: infodist.loop.ppo.make_ppo_loss

@@ -21,11 +21,10 @@ curriculum:
   eval_every: 25000
   eval_episodes: 100
   transfer_frames: 300000
-  # Transfer PPO normalises advantages. Without it (torch-ac's default) a transferred M1
-  # policy with 0.84-0.92 success on multiroom_n3 collapsed to 0 within ~40k frames in 2 of 3
-  # probes, entropy rising to ln 7: the unnormalised sparse-reward advantages are too small
-  # against the entropy bonus on unfamiliar states. With entropy_coef=0 or normalised
-  # advantages the same policy improved to 0.98-1.0 (results/paper-small/README.md).
+  # Transfer PPO normalises advantages. Without it (torch-ac's default) transferred M1
+  # policies collapsed on multiroom_n3, entropy rising to ln 7: the unnormalised sparse-reward
+  # advantages are too small against the entropy bonus on unfamiliar states; measured in
+  # results/paper-small/README.md.
   transfer_ppo:
     normalize_advantage: true
   transfer_budgets:

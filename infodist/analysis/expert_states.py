@@ -8,10 +8,10 @@ import numpy as np
 import torch
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
-from infodist.checkpoint import atomic_torch_save
 from infodist.envs import make_env
-from infodist.evaluate import episode_seeds
-from infodist.policy import load_policy
+from infodist.loop.checkpoint import atomic_torch_save
+from infodist.loop.evaluation import episode_seeds
+from infodist.loop.policy import load_policy
 
 
 def collect_expert_states(

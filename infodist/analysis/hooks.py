@@ -11,8 +11,8 @@ from infodist.analysis.feature_rank import effective_rank, srank
 from infodist.analysis.visitation import INFO_KEY as VISITS_KEY
 from infodist.analysis.visitation import OffPathVisitCounter
 from infodist.errors import ConfigError
-from infodist.hooks import TrainContext, TrainingHook
-from infodist.models import FEATURES_KEY, OBS_KEY
+from infodist.loop.hooks import TrainContext, TrainingHook
+from infodist.loop.models import FEATURES_KEY, OBS_KEY
 
 
 class VisitationHook(TrainingHook):
@@ -74,13 +74,13 @@ class FeatureRankHook(TrainingHook):
     ) -> FeatureRankHook:
         """Measured on ``states`` states of the vanilla-RL expert's greedy episodes."""
         from infodist.analysis.expert_states import cached_expert_states
-        from infodist.checkpoint import preserved_rng
+        from infodist.loop.checkpoint import preserved_rng
 
         if not expert_checkpoint:
             raise ConfigError(
                 "analysis.feature_rank_every needs the vanilla-RL expert: pass "
                 "analysis.expert_checkpoint=PATH, or let the stage layer produce it "
-                "(infodist.cache.prepare, which python -m infodist.train runs)"
+                "(infodist.stages.cache.prepare, which python -m infodist.train runs)"
             )
         with preserved_rng():  # loading the expert builds (and seeds) a network
             fixed = cached_expert_states(expert_checkpoint, expert_env, states, full_obs=full_obs)

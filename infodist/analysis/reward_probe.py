@@ -19,8 +19,8 @@ from infodist.analysis.reward_quality import GraphScores, reward_quality
 from infodist.envs.multiroom import STEPS_PER_ROOM
 from infodist.envs.registry import resolve
 from infodist.envs.state_graph import NUM_ACTIONS_MODELLED, StateGraph
-from infodist.models import policy_networks
-from infodist.proximity import ProximityEnsemble
+from infodist.loop.models import policy_networks
+from infodist.methods.infodist.ensemble import ProximityEnsemble
 
 #: The metrics the training hook logs (of the ``reward_quality`` keys), as ``analysis/reward_*``.
 LOGGED = (

@@ -22,8 +22,8 @@ from typing import Any
 from tensordict import TensorDictBase
 
 from infodist.errors import ConfigError
-from infodist.hooks import TrainContext, TrainingHook
-from losses.iter import ITERLoss
+from infodist.loop.hooks import TrainContext, TrainingHook
+from infodist.losses.distillation import ITERLoss
 
 
 def phase_at(frames: int, initial_frames: int, phase_frames: int) -> int:
@@ -57,7 +57,8 @@ class ITERSchedule(TrainingHook):
     def setup(self, ctx: TrainContext) -> None:
         if not isinstance(ctx.loss_module, ITERLoss):
             raise ConfigError(
-                "the ITER schedule needs method.loss._target_=losses.iter.make_iter_loss, got "
+                "the ITER schedule needs method.loss._target_="
+                "infodist.losses.distillation.make_iter_loss, got "
                 f"a {type(ctx.loss_module).__name__}"
             )
         self.loss = ctx.loss_module

@@ -13,7 +13,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from infodist.models import HIDDEN, ConvEncoder
+from infodist.loop.models import HIDDEN, ConvEncoder
 
 #: How a member turns an observation into the encoder's input (``method.proximity_input``):
 #: ``raw`` cell values as the policy sees them (goal_prox, torch-ac); ``onehot`` object, colour
@@ -349,7 +349,7 @@ def bootstrap_targets(
     member's own clipped prediction of ``s'`` (each member bootstraps on itself, so the
     ensemble's disagreement stays an uncertainty). Uses only the student's own transitions.
     """
-    from infodist.state_buffer import DEAD, GOAL
+    from infodist.methods.infodist.buffers import DEAD, GOAL
 
     successor = ensemble(next_obs).clamp(0.0, 1.0)
     successor = torch.where(kinds == GOAL, torch.full_like(successor, goal_proximity), successor)

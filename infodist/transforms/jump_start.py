@@ -10,7 +10,7 @@ key of each collected frame; the inverse pass then replaces the learner's sample
 the guide's greedy one wherever ``guide_step`` holds, before the base env steps. The
 collected ``action`` / ``action_log_prob`` of every frame stay the learner's own sample: on
 learner steps that is exactly PPO's data, guide steps are dropped from training through
-``train_mask`` (``infodist.methods.jump_start``).
+``train_mask`` (``infodist.methods.jsrl``).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from torchrl.data import Categorical, Composite
 from torchrl.envs import Transform
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from infodist.models import OBS_KEY
+from infodist.loop.models import OBS_KEY
 
 #: Root key of each collected frame: True where the guide chose the executed action.
 GUIDE_STEP_KEY = "guide_step"

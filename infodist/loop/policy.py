@@ -10,10 +10,10 @@ from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import ActorValueOperator
 
-from infodist.checkpoint import load_checkpoint
-from infodist.models import FEATURES_KEY, OBS_KEY, make_actor_critic
-from infodist.run_files import CHECKPOINT_NAME
-from infodist.vector_env import NUM_ACTIONS
+from infodist.envs.vector_env import NUM_ACTIONS
+from infodist.loop.checkpoint import load_checkpoint
+from infodist.loop.models import FEATURES_KEY, OBS_KEY, make_actor_critic
+from infodist.runs.files import CHECKPOINT_NAME
 
 
 class GreedyPolicy:

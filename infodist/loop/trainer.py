@@ -6,6 +6,7 @@ enters only through the objects ``make_method`` builds from ``cfg.method``.
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import os
@@ -22,37 +23,37 @@ from tensordict import TensorDictBase
 from torchrl.collectors import Collector
 from torchrl.envs import Compose, Transform, TransformedEnv
 
-from infodist.checkpoint import (
-    atomic_torch_save,
-    load_checkpoint,
-    rng_state,
-    set_rng_state,
-)
 from infodist.config import ppo_config, validate
-from infodist.errors import CheckpointError
-from infodist.evaluate import evaluate_greedy
-from infodist.hooks import TRAIN_MASK_KEY, TrainContext, TrainingHook
-from infodist.metrics import ExperimentLogger
-from infodist.models import make_actor_critic
-from infodist.policy import GreedyPolicy
-from infodist.ppo import make_gae, make_minibatch_buffer, ppo_update
-from infodist.rollout import FastRollout, PipelinedRollout
-from infodist.run_files import CHECKPOINT_NAME, SUMMARY_NAME, atomic_write_text
-from infodist.run_keys import resume_comparable
-from infodist.vector_env import (
+from infodist.envs.vector_env import (
     FULL_GRID_KEY,
     NUM_ACTIONS,
     MiniGridVecEnv,
     make_gym_vector_env,
     random_action_rate,
 )
+from infodist.errors import CheckpointError
+from infodist.loop.checkpoint import (
+    atomic_torch_save,
+    load_checkpoint,
+    rng_state,
+    set_rng_state,
+)
+from infodist.loop.evaluation import evaluate_greedy
+from infodist.loop.hooks import TRAIN_MASK_KEY, TrainContext, TrainingHook
+from infodist.loop.metrics import ExperimentLogger
+from infodist.loop.models import make_actor_critic
+from infodist.loop.policy import GreedyPolicy
+from infodist.loop.ppo import make_gae, make_minibatch_buffer, ppo_update
+from infodist.loop.rollout import FastRollout, PipelinedRollout
+from infodist.runs.files import CHECKPOINT_NAME, SUMMARY_NAME, atomic_write_text
+from infodist.runs.keys import resume_comparable
 
 #: What a checkpoint must hold to resume a run (``batch_transforms`` may be absent: older
 #: checkpoints, stateless transforms).
 RESUME_STATE_KEYS = ("model", "loss", "optimizer", "hooks", "frames", "updates", "rng")
 logging.getLogger("torchrl").setLevel(logging.WARNING)
 #: Config keys that may change between a run and its resume (budgets, logging, collection
-#: mechanics); the cache key (infodist.cache.stage_key) ignores them too.
+#: mechanics); the cache key (infodist.stages.cache.stage_key) ignores them too.
 
 
 @dataclass
@@ -63,20 +64,23 @@ class Method:
     batch_transforms: list[Transform] = field(default_factory=list)
 
 
-def make_hooks(entries) -> list[TrainingHook]:
-    """Instantiate hook entries; one whose ``enabled`` is false or 0 is skipped."""
+def make_hooks(entries, cfg: DictConfig) -> list[TrainingHook]:
+    """Instantiate hook entries: one whose ``enabled`` is false or 0 is skipped; one marked
+    ``_partial_: true`` is then called with the run's config (a hook that reads its whole
+    method node, e.g. ``InfODistHook.from_config``)."""
     hooks = []
     for entry in entries or []:
         entry = OmegaConf.to_container(entry, resolve=True)
         if not entry.pop("enabled", True):
             continue
-        hooks.append(instantiate(OmegaConf.create(entry)))
+        hook = instantiate(OmegaConf.create(entry))
+        hooks.append(hook(cfg) if isinstance(hook, functools.partial) else hook)
     return hooks
 
 
 def make_method(cfg: DictConfig) -> Method:
     """The method's hooks, then the configured analyses' (``conf/analysis/``)."""
-    hooks = make_hooks(cfg.method.get("hooks")) + make_hooks(cfg.analysis.get("hooks"))
+    hooks = make_hooks(cfg.method.get("hooks"), cfg) + make_hooks(cfg.analysis.get("hooks"), cfg)
     transforms = [instantiate(t) for t in cfg.method.get("batch_transforms", [])]
     for hook in hooks:
         transforms.extend(hook.batch_transforms())
@@ -427,7 +431,7 @@ class Trainer:
         return (self.ctx.frames // every + 1) * every if every else 0
 
     def _progress_bar(self):
-        from infodist.progress import make_progress
+        from infodist.loop.progress import make_progress
 
         return make_progress(
             self.cfg.progress,

@@ -16,8 +16,8 @@ from torch.distributions import Categorical, kl_divergence
 from torchrl.modules import ActorValueOperator
 from torchrl.objectives import LossModule
 
-from infodist.models import EMBED_KEY, FEATURES_KEY, LOGITS_KEY, OBS_KEY, VALUE_KEY
-from infodist.ppo import PPOConfig, make_gae, make_ppo_loss
+from infodist.loop.models import EMBED_KEY, FEATURES_KEY, LOGITS_KEY, OBS_KEY, VALUE_KEY
+from infodist.loop.ppo import PPOConfig, make_gae, make_ppo_loss
 
 #: Batch sub-tensordict holding the student's own GAE targets (advantage, value_target,
 #: state_value), computed from the student's critic on the teacher's data.
@@ -106,7 +106,7 @@ class ITERLoss(LossModule):
 
     def param_groups(self) -> list[dict]:
         """Teacher and student as separate optimiser groups: rl-iter clips each network's
-        gradient norm on its own (``infodist.ppo.ppo_update`` clips per group)."""
+        gradient norm on its own (``infodist.loop.ppo.ppo_update`` clips per group)."""
         teacher = list(self.teacher_model.parameters())
         student = list(self.student_model.parameters())
         ids = {id(p) for p in teacher + student}

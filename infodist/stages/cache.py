@@ -21,12 +21,12 @@ from pathlib import Path
 from filelock import FileLock
 from omegaconf import DictConfig, OmegaConf
 
-from infodist.checkpoint import preserved_rng
-from infodist.errors import ConfigError
-from infodist.run_files import CHECKPOINT_NAME, SUMMARY_NAME
-from infodist.trainer import Trainer, comparable_config
+from infodist.config import CONF_DIR
+from infodist.errors import CheckpointError, ConfigError
+from infodist.loop.checkpoint import load_checkpoint, preserved_rng
+from infodist.loop.trainer import Trainer, comparable_config
+from infodist.runs.files import CHECKPOINT_NAME, SUMMARY_NAME
 
-CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 #: The ``stage`` a cached run's summary.json reports (infodist.report reads it).
 STAGE_OF_KIND = {"sources": "source", "teachers": "teacher"}
 
@@ -39,7 +39,7 @@ SUMMARY_EVAL_KEYS = ("episodes", "success_threshold", "every_frames", "at_start"
 
 #: Bumped whenever a code change alters what a stage computes from the same config, so that
 #: stages cached by older code are retrained rather than silently reused.
-#: 2: GAE bootstraps on ``V(s')`` at every step (infodist.ppo.make_gae, shifted=False).
+#: 2: GAE bootstraps on ``V(s')`` at every step (infodist.loop.ppo.make_gae, shifted=False).
 RESULTS_VERSION = 2
 
 
@@ -61,6 +61,34 @@ def stage_dir(cfg: DictConfig, kind: str) -> Path:
     )
 
 
+def finished_stage(run_dir: Path, cfg: DictConfig) -> bool:
+    """``run_dir`` holds this stage, finished: its summary, and a readable checkpoint of the
+    same method, env and seed trained for ``cfg.total_frames``. A summary without such a
+    checkpoint (deleted, corrupt, another run's copied in) is dropped, so the stage is trained
+    (or resumed) again. The rest of the config is the directory's name (``stage_key``)."""
+    summary = run_dir / SUMMARY_NAME
+    if not summary.exists():
+        return False
+    checkpoint = run_dir / CHECKPOINT_NAME
+    try:
+        state = load_checkpoint(checkpoint)
+    except CheckpointError:
+        state = None
+        if checkpoint.exists():  # unreadable: kept aside, not resumed from
+            checkpoint.replace(checkpoint.with_suffix(".pt.corrupt"))
+    if state is not None:
+        saved = state["config"]
+        same = (saved["method"]["name"], saved["env"]["name"], saved["seed"]) == (
+            cfg.method.name,
+            cfg.env.name,
+            cfg.seed,
+        )
+        if same and int(state.get("frames", 0)) >= int(cfg.total_frames):
+            return True
+    summary.unlink()
+    return False
+
+
 def cached_stage(cfg: DictConfig, kind: str) -> Path:
     """Run (or resume, or reuse) the stage ``cfg`` describes; returns its run directory.
 
@@ -70,7 +98,7 @@ def cached_stage(cfg: DictConfig, kind: str) -> Path:
     run_dir = stage_dir(cfg, kind)
     run_dir.mkdir(parents=True, exist_ok=True)
     with FileLock(str(run_dir / ".lock")):
-        if not (run_dir / SUMMARY_NAME).exists():
+        if not finished_stage(run_dir, cfg):
             stage_cfg = OmegaConf.merge(cfg, {"run_dir": str(run_dir), "progress": False})
             with preserved_rng():
                 extra = {"stage": STAGE_OF_KIND.get(kind, kind)}

@@ -82,7 +82,7 @@ def make_gym_vector_env(
     ]
     if num_workers <= 1 and not pipeline:
         return SyncVectorEnv(fns, copy=False, autoreset_mode=AutoresetMode.DISABLED)
-    from infodist.sharded_vector_env import ShardedVectorEnv
+    from infodist.envs.sharded_vector_env import ShardedVectorEnv
 
     return ShardedVectorEnv(
         fns, num_workers, info_keys=tuple(info_keys), shards_per_worker=2 if pipeline else 1

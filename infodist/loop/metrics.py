@@ -10,7 +10,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from infodist.run_files import METRICS_NAME, atomic_write
+from infodist.runs.files import METRICS_NAME, atomic_write
 
 
 def sweep_group() -> str | None:

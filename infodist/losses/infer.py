@@ -16,8 +16,8 @@ from torch import nn
 from torchrl.modules import ActorValueOperator
 from torchrl.objectives import LossModule
 
-from infodist.models import FEATURES_KEY, HIDDEN, OBS_KEY
-from infodist.ppo import PPOConfig, make_ppo_loss
+from infodist.loop.models import FEATURES_KEY, HIDDEN, OBS_KEY
+from infodist.loop.ppo import PPOConfig, make_ppo_loss
 
 
 def frozen_copy(module: nn.Module) -> nn.Module:

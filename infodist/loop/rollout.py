@@ -16,8 +16,8 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from infodist.models import policy_networks
-from infodist.vector_env import MiniGridVecEnv, where_done
+from infodist.envs.vector_env import MiniGridVecEnv, where_done
+from infodist.loop.models import policy_networks
 
 FLAG_KEYS = ("done", "terminated", "truncated")
 
@@ -81,7 +81,7 @@ class FastRollout:
         return TensorDict(batch, batch_size=[n, steps], names=[None, "time"])
 
     def _policy(self, obs: np.ndarray, race: torch.Tensor | None = None):
-        # inference_mode skips autograd's version and view tracking: ~15% of a policy step.
+        # inference_mode skips autograd's version and view tracking (docs/benchmarks.md).
         with torch.inference_mode():
             logits = self.actor_head(self.encoder(torch.from_numpy(obs)))
             return sample_categorical(logits, race)

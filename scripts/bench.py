@@ -73,7 +73,7 @@ def measure_raw(
     from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
     from infodist.envs import make_env
-    from infodist.vector_env import make_gym_vector_env, random_action_rate
+    from infodist.envs.vector_env import make_gym_vector_env, random_action_rate
 
     if fast_obs:
         vec = make_gym_vector_env(env, num_envs, num_workers, pipeline=pipeline)
@@ -95,9 +95,9 @@ def measure_ours(
     """The full training loop (collection, GAE, PPO epochs, method hooks) of ``method``."""
     import tempfile
 
-    from infodist.cache import prepare
     from infodist.config import compose
-    from infodist.trainer import Trainer
+    from infodist.loop.trainer import Trainer
+    from infodist.stages.cache import prepare
 
     with tempfile.TemporaryDirectory() as run_dir:
         cfg = compose(
@@ -133,8 +133,8 @@ def measure_peer(env: str, num_envs: int, num_steps: int, frames: int, warmup: i
     import torch
     import torch_ac
 
-    from infodist.bench_peer import TorchAcModel, preprocess_images
     from infodist.envs import make_env
+    from scripts.bench_peer import TorchAcModel, preprocess_images
 
     torch.set_num_threads(min(2, os.cpu_count() or 1))
     envs = [make_env(env) for _ in range(num_envs)]
@@ -186,7 +186,7 @@ def run_child(spec: dict[str, Any]) -> None:
 def measure(spec: dict[str, Any], threads: int | None = None) -> dict[str, float]:
     env = dict(os.environ, RL_WARNINGS="False", WANDB_MODE="disabled")
     proc = subprocess.run(
-        [sys.executable, "-m", "infodist.bench", "--child", json.dumps(spec)],
+        [sys.executable, "-m", "scripts.bench", "--child", json.dumps(spec)],
         capture_output=True,
         text=True,
         env=env,
@@ -301,7 +301,7 @@ def main(argv: list[str] | None = None) -> int:
     lines = [
         f"Machine: {os.cpu_count()} cores ({platform.processor() or platform.machine()}), "
         f"python {platform.python_version()}; date {date.today()}; command: "
-        f"`python -m infodist.bench {command}`",
+        f"`python -m scripts.bench {command}`",
         "",
         f"Env `{args.env}`, {n} envs x {args.num_steps} steps per batch, 4 epochs, minibatch 256;"
         f" {args.frames} timed frames after {args.warmup} warm-up frames. Each row ran"

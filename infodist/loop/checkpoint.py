@@ -14,7 +14,7 @@ import numpy as np
 import torch
 
 from infodist.errors import CheckpointError
-from infodist.run_files import atomic_write
+from infodist.runs.files import atomic_write
 
 
 def atomic_torch_save(obj: Any, path: Path) -> None:

@@ -14,7 +14,7 @@ import torch
 import torch_ac
 from torch import nn
 
-from infodist.models import mlp_head
+from infodist.loop.models import mlp_head
 
 
 def preprocess_images(obss, device=None) -> torch.Tensor:

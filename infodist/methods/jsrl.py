@@ -2,7 +2,7 @@
 
 The guide is a trained M1 policy: ``method.guide=PATH`` to a ``checkpoint.pt``, or, when
 unset, the plain-PPO ("sparse") agent of this seed that the stage layer
-(``infodist.cache.prepare``, from the method's ``needs`` block) trains once and shares.
+(``infodist.stages.cache.prepare``, from the method's ``needs`` block) trains once and shares.
 Guide steps carry ``train_mask`` False, so PPO never sees them (GAE still runs over whole
 trajectories; a learner step's advantage only looks at later, learner, steps).
 """
@@ -15,11 +15,11 @@ from typing import Any
 from tensordict import TensorDictBase
 from torchrl.envs import Transform
 
-from infodist.checkpoint import load_checkpoint
 from infodist.errors import ConfigError
-from infodist.hooks import TRAIN_MASK_KEY, TrainContext, TrainingHook
-from infodist.policy import model_from_checkpoint
-from transforms.jump_start import GUIDE_STEP_KEY, JumpStartRollIn
+from infodist.loop.checkpoint import load_checkpoint
+from infodist.loop.hooks import TRAIN_MASK_KEY, TrainContext, TrainingHook
+from infodist.loop.policy import model_from_checkpoint
+from infodist.transforms.jump_start import GUIDE_STEP_KEY, JumpStartRollIn
 
 
 def guide_checkpoint(guide: str | None) -> Path:
@@ -27,7 +27,7 @@ def guide_checkpoint(guide: str | None) -> Path:
     if not guide:
         raise ConfigError(
             "method.guide is unset: pass method.guide=PATH to a checkpoint.pt, or let the "
-            "stage layer train and cache one (infodist.cache.prepare, which python -m "
+            "stage layer train and cache one (infodist.stages.cache.prepare, which python -m "
             "infodist.train runs; method.needs.teacher)"
         )
     return Path(guide)

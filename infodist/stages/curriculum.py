@@ -19,10 +19,10 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from infodist.cache import CONF_DIR, cached_stage, prepare, stage_dir, with_method
 from infodist.errors import InfodistError
-from infodist.run_files import CHECKPOINT_NAME, SOURCES_NAME, SUMMARY_NAME, atomic_write_text
-from infodist.trainer import Trainer
+from infodist.loop.trainer import Trainer
+from infodist.runs.files import CHECKPOINT_NAME, SOURCES_NAME, SUMMARY_NAME, atomic_write_text
+from infodist.stages.cache import CONF_DIR, cached_stage, prepare, stage_dir, with_method
 
 
 def source_config(cfg: DictConfig, seed: int) -> DictConfig:

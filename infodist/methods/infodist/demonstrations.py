@@ -21,13 +21,13 @@ from filelock import FileLock
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from infodist.checkpoint import atomic_torch_save, load_checkpoint
 from infodist.envs import make_env
 from infodist.envs.oracle import shortest_actions
 from infodist.errors import InfodistError
-from infodist.models import LOGITS_KEY, OBS_KEY
-from infodist.policy import model_from_checkpoint
-from infodist.proximity import proximity_targets
+from infodist.loop.checkpoint import atomic_torch_save, load_checkpoint
+from infodist.loop.models import LOGITS_KEY, OBS_KEY
+from infodist.loop.policy import model_from_checkpoint
+from infodist.methods.infodist.ensemble import proximity_targets
 
 #: Offset of the demonstration layout stream (training uses ``seed``, evaluation 7_919).
 DEMO_STREAM = 4_243
@@ -163,13 +163,33 @@ def demonstration_targets(demos: TensorDict, delta: float) -> torch.Tensor:
     return targets
 
 
-def load_or_collect(path: Path, collect: Callable[[], TensorDict]) -> TensorDict:
-    """The dataset at ``path``, collecting and saving it first (under a file lock) if absent."""
+def load_or_collect(
+    path: Path, collect: Callable[[], TensorDict], state_shape: tuple[int, ...] | None = None
+) -> TensorDict:
+    """The dataset at ``path``, collecting and saving it first (under a file lock) if absent.
+
+    A stored file is checked before use: a torch file of demonstrations whose states have
+    ``state_shape``; anything else stops with an error naming the file.
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
     with FileLock(str(path) + ".lock"):
         if not path.exists():
             atomic_torch_save(collect(), path)
-    return torch.load(path, weights_only=False)
+    try:
+        demos = torch.load(path, weights_only=False)
+        shape = tuple(demos.get("observation").shape[1:])
+    except Exception as exc:  # noqa: BLE001 - any unreadable file gets the same advice
+        raise InfodistError(
+            f"cached demonstrations {str(path)!r} are unreadable ({exc.__class__.__name__}); "
+            "delete the file to collect them again"
+        ) from None
+    if state_shape is not None and shape != tuple(state_shape):
+        raise InfodistError(
+            f"cached demonstrations {str(path)!r} hold states of shape {shape}, not the "
+            f"{tuple(state_shape)} this run's proximity sees; delete the file to collect "
+            "them again"
+        )
+    return demos
 
 
 def demonstrations_path(

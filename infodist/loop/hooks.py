@@ -1,7 +1,7 @@
 """The extension points a method plugs into the generic PPO loop.
 
 A method is a config that lists batch transforms, hooks and a loss factory. The loop
-(``infodist.trainer``) knows nothing of any method. Per PPO iteration it runs:
+(``infodist.loop.trainer``) knows nothing of any method. Per PPO iteration it runs:
 
     collect (policy wrapped by every hook; env with every hook's env transforms)
     -> hook.on_collected -> batch transforms (config's, then hooks') -> GAE

@@ -9,7 +9,7 @@ resets done envs with ``options={"reset_mask": ...}`` as with ``SyncVectorEnv``.
 Shards can also be stepped one at a time (``step_shard_async`` / ``step_shard_wait``), each
 worker resetting its done envs right after the step (their reset observations come back
 separately): that lets a caller compute the actions of one shard while the others step
-(``infodist.rollout.PipelinedRollout``).
+(``infodist.loop.rollout.PipelinedRollout``).
 """
 
 from __future__ import annotations

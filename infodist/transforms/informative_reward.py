@@ -17,11 +17,9 @@ Terminal steps: ``s'`` is the real terminal observation (TorchRL keeps it under
 a success (``("next", "success")``) reached the goal, whose proximity is 1 by definition (the
 last target of every successful trajectory), so ``f(s')`` is set to ``goal_proximity=1`` there
 instead of predicted: in the 7x7 egocentric view the agent standing on the goal hides it, so the
-goal state looks like any cell of the last room and the ensemble scores it *lower* than the state
-in front of the goal (measured on M1, seed 0, after 200k frames: 0.28 vs 0.36), which makes the
-final step a penalty; the student then never learned the task (greedy success 0.00 at 200k
-frames, against 0.955 with ``goal_proximity=1``, reward normalisation on in both). This uses
-only the goal-termination
+goal state looks like any cell of the last room and the ensemble can score it *lower* than the
+state in front of the goal, which makes the final step a penalty and the student may never learn
+the task (measured: results/infodist_m1/results.md). This uses only the goal-termination
 condition the paper assumes access to (section 3.2), not the env's reward. ``goal_proximity=None``
 scores the goal state like any other (goal_prox's ``pf_reward_type='nofinal'``). Failed terminal
 steps (lava, truncation) always use the prediction. The env's termination flags are untouched, so
@@ -45,7 +43,7 @@ from tensordict.utils import NestedKey
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import Transform
 
-from infodist.proximity import ProximityEnsemble
+from infodist.methods.infodist.ensemble import ProximityEnsemble
 
 OBS_KEY = "observation"
 REWARD_KEY = "reward"

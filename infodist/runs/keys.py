@@ -1,8 +1,8 @@
 """The one list of config keys that do not change what a run computes.
 
 Three things must agree on it, and all read it from here: the run directory's name (Hydra's
-``override_dirname`` through :func:`run_name`), the stage cache key (``infodist.cache``) and
-the resume check (``infodist.trainer``). A key listed here may differ between a run and its
+``override_dirname`` through :func:`run_name`), the stage cache key (``infodist.stages.cache``) and
+the resume check (``infodist.loop.trainer``). A key listed here may differ between a run and its
 rerun: the rerun lands in the same directory, reuses the same cached stage and resumes.
 Dependency-free on purpose: the config resolvers import it before anything else.
 """

@@ -12,7 +12,7 @@ from torchrl.modules import ActorValueOperator
 from torchrl.objectives import ClipPPOLoss, LossModule
 from torchrl.objectives.value import GAE
 
-from infodist.models import EMBED_KEY, FEATURES_KEY, LOGITS_KEY
+from infodist.loop.models import EMBED_KEY, FEATURES_KEY, LOGITS_KEY
 
 #: Network outputs stored at collection time; the loss recomputes them with gradients.
 COLLECTION_ONLY_KEYS = (EMBED_KEY, LOGITS_KEY, FEATURES_KEY)

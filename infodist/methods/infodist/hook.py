@@ -1,9 +1,10 @@
 """InfODist (paper section 3.2): train a fresh agent on a learned informative reward.
 
 The reward is the progress ``f(s') - f(s) - lambda * U(s')`` of a goal-proximity ensemble
-(``infodist.proximity``) fitted to a teacher's successful episodes, and kept up to date online
-on the student's own states: successful ones regress to ``delta ** (T - (t + 1))``, failed ones
-to 0 (the paper's loss with student successes added, goal_prox's ``--pf-with-success``).
+(``infodist.methods.infodist.ensemble``) fitted to a teacher's successful episodes, and kept
+up to date online on the student's own states: successful ones regress to
+``delta ** (T - (t + 1))``, failed ones to 0 (the paper's loss with student successes added,
+goal_prox's ``--pf-with-success``).
 The schedule is goal_prox's: pre-train on the expert data, then before each PPO update one
 proximity epoch on fresh samples, then recompute the batch's rewards with the refitted ensemble.
 
@@ -16,12 +17,18 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from omegaconf import DictConfig
 from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import Transform
 
-from infodist.checkpoint import rng_state, set_rng_state
-from infodist.demonstrations import (
-    DEMONSTRATORS,
+from infodist.envs import make_env
+from infodist.envs.vector_env import FULL_GRID_KEY
+from infodist.errors import ConfigError
+from infodist.loop.checkpoint import rng_state, set_rng_state
+from infodist.loop.hooks import TrainContext, TrainingHook
+from infodist.loop.models import OBS_KEY
+from infodist.methods.infodist.buffers import StateBuffer, TransitionBuffer
+from infodist.methods.infodist.demonstrations import (
     OracleDemonstrator,
     TeacherDemonstrator,
     collect_demonstrations,
@@ -29,13 +36,7 @@ from infodist.demonstrations import (
     demonstrations_path,
     load_or_collect,
 )
-from infodist.envs import make_env
-from infodist.episodes import EpisodeSplitter
-from infodist.errors import ConfigError
-from infodist.experience_graph import ExperienceGraph
-from infodist.hooks import TrainContext, TrainingHook
-from infodist.models import OBS_KEY
-from infodist.proximity import (
+from infodist.methods.infodist.ensemble import (
     ProximityEnsemble,
     bootstrap_targets,
     ensemble_mse,
@@ -47,41 +48,17 @@ from infodist.proximity import (
     paired_mse,
     proximity_targets,
 )
-from infodist.state_buffer import StateBuffer, TransitionBuffer
-from infodist.vector_env import FULL_GRID_KEY
-from transforms.proximity import (
+from infodist.methods.infodist.episodes import EpisodeSplitter
+from infodist.methods.infodist.experience_graph import ExperienceGraph
+from infodist.methods.infodist.settings import InfODistSettings
+from infodist.transforms.informative_reward import (
     ENV_REWARD_KEY,
     PROXIMITY_KEY,
     UNCERTAINTY_KEY,
     ProximityReward,
     UncertaintyPenalty,
 )
-from transforms.return_normalization import ReturnNormalization
-
-#: What the proximity ensemble observes (``method.proximity_obs``): the policy's own observation,
-#: or the full grid while the policy keeps its 7x7 view (like an asymmetric critic: the reward
-#: model is used only in training).
-PROXIMITY_OBS = ("policy", "full")
-
-#: Targets of the student's successful episodes (``method.success_labels``): ``steps`` is the
-#: paper's ``delta ** (T - (t + 1))``; ``hindsight`` counts the steps along the shortest route
-#: through the episode's own transitions (loops cut; ``infodist.proximity.hindsight_steps``).
-SUCCESS_LABELS = ("steps", "hindsight")
-
-#: How the student's own states are labelled (``method.student_labels``): ``episodes``: the
-#: paper's, per episode (a success's states by their steps to its goal, a failure's all 0);
-#: ``graph``: by the fewest steps to the goal along the transitions of *all* the student's
-#: episodes pooled (``infodist.experience_graph``; full-grid proximity only), 0 where none
-#: of them leads there.
-STUDENT_LABELS = ("episodes", "graph")
-
-#: What the student's unsuccessful states are regressed to (``method.proximity_loss``):
-#: ``paper``: 0 (the paper's loss; wrong for a time-out one step short of the goal);
-#: ``bootstrap``: ``delta`` times the proximity of the state that followed, as an upper
-#: expectile over the student's transitions (``infodist.proximity.bootstrap_targets``), so
-#: every state the student visits gets a label consistent with its neighbours'. Successes and
-#: demonstrations keep the paper's discounted targets in both.
-PROXIMITY_LOSSES = ("paper", "bootstrap")
+from infodist.transforms.return_normalization import ReturnNormalization
 
 #: Offsets of the hook's private seeds from ``cfg.seed`` (the student's streams stay untouched).
 ENSEMBLE_SEED, PRETRAIN_SEED = 1_000_003, 2_000_003
@@ -99,129 +76,85 @@ class InfODistHook(TrainingHook):
 
     def __init__(
         self,
+        settings: InfODistSettings,
         env_name: str,
         full_obs: bool = False,
         seed: int = 0,
-        teacher: str | None = None,
-        demonstrator: str = "teacher",
-        demo_actions: str = "greedy",
-        demo_count: int = 200,
-        demo_max_episodes: int | None = None,
-        delta: float = 0.95,
-        lam: float = 0.01,
-        goal_proximity: float | None = 1.0,
-        ensemble_size: int = 5,
-        proximity_lr: float = 1e-3,
-        pretrain_epochs: int = 5,
-        proximity_epochs: int = 1,
-        proximity_samples: int = 128,
-        proximity_batch_size: int = 128,
-        buffer_size: int = 100_000,
-        agent_success_fraction: float = 0.5,
-        min_failures: int = 128,
-        reward_norm: bool = False,
         gamma: float = 0.99,
-        proximity_obs: str = "policy",
-        success_labels: str = "steps",
-        proximity_input: str = "raw",
-        proximity_head: str = "paper",
-        quality_layouts: int = 0,
-        quality_episodes: int = 4,
         quality_every_frames: int = 20_480,
-        proximity_loss: str = "paper",
-        expectile: float = 0.9,
-        student_labels: str = "episodes",
     ) -> None:
-        if demonstrator not in DEMONSTRATORS:
-            raise ConfigError(
-                f"invalid value method.demonstrator={demonstrator!r}: must be one of "
-                f"{', '.join(DEMONSTRATORS)}"
-            )
-        if not 0.0 <= agent_success_fraction <= 1.0:
-            raise ConfigError(
-                f"invalid value method.agent_success_fraction={agent_success_fraction!r}: "
-                "must be in [0, 1]"
-            )
-        if success_labels not in SUCCESS_LABELS:
-            raise ConfigError(
-                f"invalid value method.success_labels={success_labels!r}: must be one of "
-                f"{', '.join(SUCCESS_LABELS)}"
-            )
-        self.success_labels = success_labels
-        if proximity_loss not in PROXIMITY_LOSSES:
-            raise ConfigError(
-                f"invalid value method.proximity_loss={proximity_loss!r}: must be one of "
-                f"{', '.join(PROXIMITY_LOSSES)}"
-            )
-        if not 0.0 < expectile < 1.0:
-            raise ConfigError(f"invalid value method.expectile={expectile!r}: must be in (0, 1)")
-        self.proximity_loss, self.expectile = proximity_loss, float(expectile)
-        if student_labels not in STUDENT_LABELS:
-            raise ConfigError(
-                f"invalid value method.student_labels={student_labels!r}: must be one of "
-                f"{', '.join(STUDENT_LABELS)}"
-            )
-        if student_labels == "graph" and not (full_obs or proximity_obs == "full"):
+        s = settings
+        if s.student_labels == "graph" and not (full_obs or s.proximity_obs == "full"):
             raise ConfigError(
                 "method.student_labels=graph identifies states by their observation, which "
                 "needs the full grid: add method.proximity_obs=full (or use method=infodist_full)"
             )
-        if student_labels == "graph" and proximity_loss != "paper":
-            raise ConfigError(
-                "method.student_labels=graph replaces the failure labels itself; use it with "
-                f"method.proximity_loss=paper, not {proximity_loss!r}"
-            )
-        self.student_labels = student_labels
-        if proximity_obs not in PROXIMITY_OBS:
-            raise ConfigError(
-                f"invalid value method.proximity_obs={proximity_obs!r}: must be one of "
-                f"{', '.join(PROXIMITY_OBS)}"
-            )
-        proximity_targets(1, delta)  # validates delta
+        self.settings = s
+        self.success_labels = s.success_labels
+        self.proximity_loss, self.expectile = s.proximity_loss, float(s.expectile)
+        self.student_labels = s.student_labels
         self.env_name, self.full_obs, self.seed = env_name, full_obs, int(seed)
-        self.teacher = teacher
-        self.demonstrator, self.demo_actions = demonstrator, demo_actions
-        self.demo_count, self.demo_max_episodes = int(demo_count), demo_max_episodes
-        self.delta, self.lam = float(delta), float(lam)
-        self.goal_proximity = goal_proximity
-        self.pretrain_epochs, self.proximity_epochs = int(pretrain_epochs), int(proximity_epochs)
-        self.proximity_samples = int(proximity_samples)
-        self.proximity_batch_size = int(proximity_batch_size)
-        self.agent_success_fraction = float(agent_success_fraction)
-        self.min_failures = int(min_failures)
-
+        self.teacher = s.teacher
+        self.demonstrator, self.demo_actions = s.demonstrator, s.demo_actions
+        self.demo_count, self.demo_max_episodes = int(s.demo_count), s.demo_max_episodes
+        self.delta, self.lam = float(s.delta), float(s.lam)
+        self.goal_proximity = s.goal_proximity
+        self.pretrain_epochs, self.proximity_epochs = (
+            int(s.pretrain_epochs),
+            int(s.proximity_epochs),
+        )
+        self.proximity_samples = int(s.proximity_samples)
+        self.proximity_batch_size = int(s.proximity_batch_size)
+        self.agent_success_fraction = float(s.agent_success_fraction)
+        self.min_failures = int(s.min_failures)
         # The proximity sees the policy's observation, or the full grid beside a 7x7 view.
-        self.full_grid = full_obs or proximity_obs == "full"
+        self.full_grid = full_obs or s.proximity_obs == "full"
         self.obs_key = FULL_GRID_KEY if self.full_grid and not full_obs else OBS_KEY
         obs_shape = observation_shape(env_name, self.full_grid)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(self.seed + ENSEMBLE_SEED)
             try:
                 self.ensemble = ProximityEnsemble(
-                    obs_shape, ensemble_size, proximity_input, proximity_head
+                    obs_shape, s.ensemble_size, s.proximity_input, s.proximity_head
                 )
             except ValueError as exc:
                 raise ConfigError(f"invalid proximity network: {exc}") from None
-        self.optimizer = make_proximity_optimizer(self.ensemble, proximity_lr)
-        graph = student_labels == "graph"
-        self.graph = ExperienceGraph(buffer_size, obs_shape) if graph else None
-        self.success_buffer = StateBuffer(1 if graph else buffer_size, obs_shape)
-        self.failure_buffer = StateBuffer(1 if graph else buffer_size, obs_shape)
+        self.optimizer = make_proximity_optimizer(self.ensemble, s.proximity_lr)
+        graph = s.student_labels == "graph"
+        self.graph = ExperienceGraph(s.buffer_size, obs_shape) if graph else None
+        self.success_buffer = StateBuffer(1 if graph else s.buffer_size, obs_shape)
+        self.failure_buffer = StateBuffer(1 if graph else s.buffer_size, obs_shape)
         self.transitions = (
-            TransitionBuffer(buffer_size, obs_shape) if proximity_loss == "bootstrap" else None
+            TransitionBuffer(s.buffer_size, obs_shape) if s.proximity_loss == "bootstrap" else None
         )
         self.splitter = EpisodeSplitter(self.obs_key)
-        self.normalizer = ReturnNormalization(gamma) if reward_norm else None
+        self.normalizer = ReturnNormalization(gamma) if s.reward_norm else None
         self.demos: TensorDict | None = None
         self.demo_targets: torch.Tensor | None = None
         self.pretrain_loss: float | None = None
         self._restored = False
         # Reward quality on fixed fresh layouts (infodist.analysis.reward_probe), every
         # ``quality_every_frames`` and before the first update; 0 layouts turns it off.
-        self.quality_layouts, self.quality_episodes = int(quality_layouts), int(quality_episodes)
+        self.quality_layouts, self.quality_episodes = (
+            int(s.quality_layouts),
+            int(s.quality_episodes),
+        )
         self.quality_every_frames = int(quality_every_frames)
         self.next_quality_frames = 0
         self._probe = None
+
+    @classmethod
+    def from_config(cls, cfg: DictConfig) -> InfODistHook:
+        """The hook of a composed run config: ``cfg.method`` holds the settings; the env,
+        seed, discount and evaluation period come from the run."""
+        return cls(
+            InfODistSettings.from_method(cfg.method),
+            env_name=cfg.env.name,
+            full_obs=cfg.env.full_obs,
+            seed=cfg.seed,
+            gamma=cfg.gamma,
+            quality_every_frames=cfg.eval.every_frames,
+        )
 
     # -- TrainingHook ---------------------------------------------------------------------
     def batch_transforms(self) -> list[Transform]:
@@ -336,8 +269,8 @@ class InfODistHook(TrainingHook):
         if not self.teacher:
             raise ConfigError(
                 "method.teacher is unset: pass method.teacher=PATH to a checkpoint.pt, or let "
-                "the stage layer train and cache one (infodist.cache.prepare, which python -m "
-                "infodist.train runs; method.needs.teacher)"
+                "the stage layer train and cache one (infodist.stages.cache.prepare, which "
+                "python -m infodist.train runs; method.needs.teacher)"
             )
         return Path(self.teacher)
 
@@ -370,6 +303,7 @@ class InfODistHook(TrainingHook):
                 self.demo_max_episodes,
                 record_full_grid=self.full_grid and not self.full_obs,
             ),
+            state_shape=observation_shape(self.env_name, self.full_grid),
         )
 
     # -- proximity training -------------------------------------------------------------------

@@ -1,0 +1,143 @@
+"""The report's figures: transfer curves with min-max envelopes, source-stage analyses."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from infodist.runs.files import (
+    EVAL_SUCCESS,
+    OFFPATH_VISITS,
+)
+from infodist.runs.read import Run
+from infodist.runs.tables import METHOD_ORDER, TARGET_ORDER, curve, ordered
+
+SUCCESS, VISITS = EVAL_SUCCESS, OFFPATH_VISITS
+REWARD_QUALITY = (
+    ("analysis/reward_sign_agreement", "sign agreement"),
+    ("analysis/reward_spearman", "Spearman with -d"),
+    ("analysis/reward_argmax_optimal", "argmax optimal"),
+    ("analysis/reward_visited_sign_agreement", "sign agreement (visited)"),
+)
+
+
+def method_colours(methods: Iterable[str]) -> dict[str, str]:
+    """Fixed colour per method: its position in METHOD_ORDER, unknown methods after."""
+    extra = sorted(set(methods) - set(METHOD_ORDER))
+    names = [*METHOD_ORDER, *extra]
+    return {name: f"C{i % 10}" for i, name in enumerate(names)}
+
+
+def envelope(
+    curves: Sequence[tuple[np.ndarray, np.ndarray]],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(x, mean, min, max) across curves on the union of their x values.
+
+    Each curve is linearly interpolated inside its own x range only, so seeds evaluated at
+    different frames still combine and nothing is extrapolated past a run's end.
+    """
+    curves = [(x, y) for x, y in curves if x.size]
+    if not curves:
+        empty = np.empty(0)
+        return empty, empty, empty, empty
+    grid = np.unique(np.concatenate([x for x, _ in curves]))
+    stack = np.full((len(curves), grid.size), np.nan)
+    for i, (x, y) in enumerate(curves):
+        inside = (grid >= x[0]) & (grid <= x[-1])
+        stack[i, inside] = np.interp(grid[inside], x, y)
+    return grid, np.nanmean(stack, 0), np.nanmin(stack, 0), np.nanmax(stack, 0)
+
+
+def plot_envelopes(ax, runs: Sequence[Run], column: str, colours: Mapping[str, str]) -> bool:
+    """Mean line and min-max band of ``column`` per method on ``ax``; False if nothing drawn."""
+    drawn = False
+    for method in ordered({r.method for r in runs}, METHOD_ORDER):
+        curves = [curve(r.metrics, column) for r in runs if r.method == method]
+        x, mean, low, high = envelope(curves)
+        if not x.size:
+            continue
+        n = sum(1 for c in curves if c[0].size)
+        colour = colours[method]
+        ax.plot(x, mean, color=colour, label=f"{method} (n={n})", lw=1.6)
+        ax.fill_between(x, low, high, color=colour, alpha=0.2, lw=0)
+        drawn = True
+    return drawn
+
+
+def grid_axes(n: int, ncols: int = 3, size: tuple[float, float] = (4.2, 3.2)):
+    ncols = min(ncols, n)
+    nrows = math.ceil(n / ncols)
+    fig, axes = plt.subplots(
+        nrows, ncols, figsize=(size[0] * ncols, size[1] * nrows), squeeze=False
+    )
+    for ax in axes.flat[n:]:
+        ax.set_visible(False)
+    return fig, list(axes.flat[:n])
+
+
+def save_figure(fig, axes: Sequence, path: Path) -> None:
+    """One legend (the union of all panels' methods) under the panels, then save and close."""
+    handles: dict[str, object] = {}
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(label.split(" (n=")[0], handle)
+    labels = ordered(handles, METHOD_ORDER)
+    # A narrow (one-panel) figure wraps the legend onto more rows instead of clipping it.
+    columns = max(1, min(len(labels), 7, int(fig.get_figwidth() // 1.5)))
+    rows = -(-len(labels) // columns)
+    fig.legend(
+        [handles[k] for k in labels],
+        labels,
+        loc="lower center",
+        ncol=columns,
+        frameon=False,
+    )
+    fig.tight_layout(rect=(0, 0.06 * rows + 0.02, 1, 1))
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_transfer(transfer: Sequence[Run], path: Path) -> None:
+    """Figure 4: greedy success vs transfer frames, one panel per target env."""
+    targets = ordered({r.env for r in transfer}, TARGET_ORDER)
+    colours = method_colours(r.method for r in transfer)
+    fig, axes = grid_axes(len(targets))
+    for ax, target in zip(axes, targets, strict=True):
+        runs = [r for r in transfer if r.env == target]
+        if not plot_envelopes(ax, runs, SUCCESS, colours):
+            ax.text(0.5, 0.5, "no evaluations logged", ha="center", transform=ax.transAxes)
+        ax.set_title(target)
+        ax.set_xlabel("transfer frames")
+        ax.set_ylabel("greedy success")
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+    save_figure(fig, axes, path)
+
+
+def plot_source_metric(
+    sources: Sequence[Run], panels: Sequence[tuple[str, str]], path: Path, title: str
+) -> bool:
+    """Figure 5 panels: each ``(column, y label)`` vs source frames; False if no data at all."""
+    panels = [
+        (col, label) for col, label in panels if any(curve(r.metrics, col)[0].size for r in sources)
+    ]
+    if not panels:
+        return False
+    colours = method_colours(r.method for r in sources)
+    fig, axes = grid_axes(len(panels), size=(5.0, 3.6))
+    for ax, (column, label) in zip(axes, panels, strict=True):
+        plot_envelopes(ax, sources, column, colours)
+        ax.set_title(f"{title}: {column}")
+        ax.set_xlabel("source frames")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    save_figure(fig, axes, path)
+    return True

@@ -1,0 +1,124 @@
+"""The report's markdown: results tables and the source-stage table as text."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from infodist.runs.scores import (
+    CI_LEVEL,
+)
+from infodist.runs.tables import AGGREGATE_TARGET
+
+
+def fmt(value: object, digits: int = 3) -> str:
+    if isinstance(value, float | np.floating):
+        return "" if math.isnan(value) else f"{value:.{digits}f}"
+    return "" if value is None else str(value)
+
+
+def markdown_table(header: Sequence[str], rows: Iterable[Sequence[object]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(fmt(v) for v in row) + " |" for row in rows]
+    return [*lines, ""]
+
+
+def source_markdown(stages: pd.DataFrame) -> list[str]:
+    lines = ["## Source stage (M1)", ""]
+    if stages.empty:
+        return [*lines, "No source runs found.", ""]
+    header = ["method", "source env", "best seed", "its M1 success", "seeds found: success"]
+    lines += markdown_table(header, stages.itertuples(index=False))
+    lines += [
+        "Best seed: the source seed the transfer runs loaded (`source_seed`, `source_success`);"
+        " without transfer runs, the source run found with the highest `final_success`.",
+        "",
+    ]
+    return lines
+
+
+def transfer_markdown(table: pd.DataFrame) -> list[str]:
+    """Per-target tables (``mean [min, max]``, n seeds) and the per-method IQM table."""
+    per_target = table[table["target"] != AGGREGATE_TARGET]
+    targets = list(dict.fromkeys(per_target["target"]))
+    methods = list(dict.fromkeys(table["method"]))
+    lines = []
+    for metric, name in (("final_success", "Final greedy success"), ("auc", "Normalised AUC")):
+        lines += [f"## {name} per target: mean [min, max] (seeds)", ""]
+        rows = []
+        for method in methods:
+            cells = [method]
+            for target in targets:
+                hit = per_target[
+                    (per_target["method"] == method) & (per_target["target"] == target)
+                ]
+                if hit.empty:
+                    cells.append("")
+                    continue
+                r = hit.iloc[0]
+                cells.append(
+                    f"{fmt(r[f'{metric}_mean'])} [{fmt(r[f'{metric}_min'], 2)}, "
+                    f"{fmt(r[f'{metric}_max'], 2)}] ({r['n_seeds']})"
+                )
+            rows.append(cells)
+        lines += markdown_table(["method", *targets], rows)
+    level = int(round(100 * CI_LEVEL))
+    lines += [f"## Aggregate over targets: IQM [{level}% stratified-bootstrap CI]", ""]
+    agg = table[table["target"] == AGGREGATE_TARGET]
+    rows = [
+        [
+            r["method"],
+            r["n_targets"],
+            r["n_seeds"],
+            f"{fmt(r['final_success_iqm'])} [{fmt(r['final_success_iqm_ci_low'])}, "
+            f"{fmt(r['final_success_iqm_ci_high'])}]",
+            f"{fmt(r['auc_iqm'])} [{fmt(r['auc_iqm_ci_low'])}, {fmt(r['auc_iqm_ci_high'])}]",
+        ]
+        for _, r in agg.iterrows()
+    ]
+    lines += markdown_table(["method", "targets", "scores", "final success IQM", "AUC IQM"], rows)
+    return lines
+
+
+def portable_path(path: Path) -> str:
+    """``path`` relative to the working directory (the repository, when run from it), or its
+    last two parts: a report names no machine's absolute paths, so it can be committed and
+    read anywhere."""
+    resolved, cwd = Path(path).resolve(), Path.cwd().resolve()
+    if cwd != Path(cwd.anchor) and resolved.is_relative_to(cwd):
+        return resolved.relative_to(cwd).as_posix() or "."
+    return Path(*resolved.parts[-2:]).as_posix()
+
+
+def write_markdown(
+    path: Path,
+    root: Path,
+    table: pd.DataFrame | None,
+    stages: pd.DataFrame,
+    n_resamples: int,
+    seed: int,
+) -> None:
+    lines = ["# infodist report", "", f"Runs under `{portable_path(root)}`.", ""]
+    lines += source_markdown(stages)
+    if table is None:
+        lines += [
+            "## Transfer",
+            "",
+            "No transfer runs found: only the source-stage figures were written.",
+            "",
+        ]
+    else:
+        lines += transfer_markdown(table)
+        lines += [
+            "Final success: last logged `eval/success` of a transfer run (summary "
+            "`final_success` if none). AUC: trapezoid of `eval/success` over transfer frames "
+            "divided by the evaluated frame span (in [0, 1]). IQM: mean of the middle 50% of "
+            f"all (target, seed) scores; CI: {n_resamples} stratified-bootstrap resamples of "
+            f"seeds within each target, percentile interval, RNG seed {seed}.",
+            "",
+        ]
+    path.write_text("\n".join(lines))

@@ -1,0 +1,212 @@
+"""Score tables of transfer runs: final success and AUC per (method, target), IQM with a
+stratified-bootstrap CI per method, and the source stages."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+
+import numpy as np
+import pandas as pd
+
+from infodist.runs.files import (
+    EVAL_SUCCESS,
+)
+from infodist.runs.read import Run, note
+from infodist.runs.scores import (
+    BOOTSTRAP_SEED,
+    N_RESAMPLES,
+    auc,
+    iqm,
+    stratified_bootstrap_ci,
+)
+
+#: Fixed legend/colour order (colours C0, C1, ... of matplotlib's default cycle).
+METHOD_ORDER = (
+    "infodist",
+    "infodist_control",
+    "explore",
+    "distill",
+    "sparse",
+    "capacity",
+    "random",
+    "dense",
+)
+#: The six M2 targets in the paper's order; others found are appended alphabetically.
+TARGET_ORDER = (
+    "multiroom_n3",
+    "multiroom_n3_lava",
+    "multiroom_lava",
+    "multiroom_key",
+    "multiroom_ball",
+    "multiroom_box",
+)
+
+AGGREGATE_TARGET = "all"
+CSV_COLUMNS = (
+    "method",
+    "target",
+    "n_targets",
+    "n_seeds",
+    "final_success_mean",
+    "final_success_min",
+    "final_success_max",
+    "auc_mean",
+    "auc_min",
+    "auc_max",
+    "final_success_iqm",
+    "final_success_iqm_ci_low",
+    "final_success_iqm_ci_high",
+    "auc_iqm",
+    "auc_iqm_ci_low",
+    "auc_iqm_ci_high",
+)
+
+
+def curve(metrics: pd.DataFrame, column: str) -> tuple[np.ndarray, np.ndarray]:
+    """(frames, values) of the rows where ``column`` was logged, sorted by frames."""
+    if column not in metrics or "frames" not in metrics:
+        return np.empty(0), np.empty(0)
+    rows = metrics[["frames", column]].dropna().sort_values("frames")
+    return rows["frames"].to_numpy(float), rows[column].to_numpy(float)
+
+
+def final_success(run: Run) -> float:
+    """Last logged greedy evaluation; the summary's ``final_success`` if none was logged."""
+    _, success = curve(run.metrics, EVAL_SUCCESS)
+    if success.size:
+        return float(success[-1])
+    value = run.summary.get("final_success")
+    return float(value) if value is not None else math.nan
+
+
+def stage_success(run: Run) -> float:
+    """A source run's success as its pipeline ranked it: summary ``final_success`` first.
+
+    (The end-of-stage evaluation uses more episodes than the periodic ``eval/success``.)
+    """
+    value = run.summary.get("final_success")
+    return float(value) if value is not None else final_success(run)
+
+
+def transfer_scores(transfer: Iterable[Run]) -> pd.DataFrame:
+    """One row per transfer run: method, target, seed, final success, AUC."""
+    rows = []
+    for run in transfer:
+        frames, success = curve(run.metrics, EVAL_SUCCESS)
+        rows.append(
+            {
+                "method": run.method,
+                "target": run.env,
+                "seed": run.seed,
+                "final_success": final_success(run),
+                "auc": auc(frames, success),
+                "path": str(run.path),
+            }
+        )
+    scores = pd.DataFrame(
+        rows, columns=["method", "target", "seed", "final_success", "auc", "path"]
+    )
+    dupes = scores[scores.duplicated(["method", "target", "seed"], keep=False)]
+    for (method, target, seed), group in dupes.groupby(["method", "target", "seed"]):
+        note(f"{len(group)} runs of {method} on {target} seed {seed}; all are counted")
+    return scores
+
+
+def ordered(names: Iterable[str], order: Sequence[str]) -> list[str]:
+    """``names`` in ``order`` first, then the rest alphabetically."""
+    names = set(names)
+    return [n for n in order if n in names] + sorted(names - set(order))
+
+
+def summarise(values: pd.Series) -> dict[str, float]:
+    v = values.dropna()
+    if v.empty:
+        return {"mean": math.nan, "min": math.nan, "max": math.nan}
+    return {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max())}
+
+
+def per_target_rows(scores: pd.DataFrame) -> list[dict]:
+    """Mean, min, max over seeds of final success and AUC per (method, target)."""
+    rows = []
+    for (method, target), group in scores.groupby(["method", "target"]):
+        row = {"method": method, "target": target, "n_targets": 1, "n_seeds": len(group)}
+        for metric in ("final_success", "auc"):
+            row.update({f"{metric}_{k}": v for k, v in summarise(group[metric]).items()})
+        rows.append(row)
+    return rows
+
+
+def aggregate_rows(
+    scores: pd.DataFrame, n_resamples: int = N_RESAMPLES, seed: int = BOOTSTRAP_SEED
+) -> list[dict]:
+    """Per method over all (target, seed) scores: IQM with a stratified-bootstrap CI."""
+    rows = []
+    for method, group in scores.groupby("method"):
+        row = {
+            "method": method,
+            "target": AGGREGATE_TARGET,
+            "n_targets": group["target"].nunique(),
+            "n_seeds": len(group),
+        }
+        for metric in ("final_success", "auc"):
+            row.update({f"{metric}_{k}": v for k, v in summarise(group[metric]).items()})
+            by_target = {t: g[metric].dropna().to_numpy() for t, g in group.groupby("target")}
+            row[f"{metric}_iqm"] = iqm(group[metric].dropna().to_numpy())
+            low, high = stratified_bootstrap_ci(by_target, n_resamples=n_resamples, seed=seed)
+            row[f"{metric}_iqm_ci_low"], row[f"{metric}_iqm_ci_high"] = low, high
+        rows.append(row)
+    return rows
+
+
+def results_table(
+    scores: pd.DataFrame, n_resamples: int = N_RESAMPLES, seed: int = BOOTSTRAP_SEED
+) -> pd.DataFrame:
+    """Per-(method, target) rows then each method's aggregate row, in the fixed orders."""
+    table = pd.DataFrame(
+        per_target_rows(scores) + aggregate_rows(scores, n_resamples, seed), columns=CSV_COLUMNS
+    )
+    methods = ordered(table["method"], METHOD_ORDER)
+    targets = ordered(set(table["target"]) - {AGGREGATE_TARGET}, TARGET_ORDER) + [AGGREGATE_TARGET]
+    table["method"] = pd.Categorical(table["method"], methods, ordered=True)
+    table["target"] = pd.Categorical(table["target"], targets, ordered=True)
+    table = table.sort_values(["method", "target"]).reset_index(drop=True)
+    return table.astype({"method": str, "target": str})
+
+
+def source_stage_table(transfer: Sequence[Run], sources: Sequence[Run]) -> pd.DataFrame:
+    """Per method: the source seed that was transferred and its M1 success, plus all seeds.
+
+    The transferred seed comes from the transfer summaries (``source_seed``,
+    ``source_success``); without transfer runs it is the best source run found.
+    """
+    rows = []
+    for method in ordered({r.method for r in [*transfer, *sources]}, METHOD_ORDER):
+        mine = sorted((r for r in sources if r.method == method), key=lambda r: str(r.seed))
+        linked = [r for r in transfer if r.method == method and r.summary.get("source_run")]
+        if linked:
+            picked = {
+                (r.summary.get("source_seed"), r.summary.get("source_success")) for r in linked
+            }
+            choices = sorted(picked, key=str)
+            if len(choices) > 1:
+                note(f"{method}: transfer runs loaded different source seeds {choices}")
+            best_seed, best_success = choices[0]
+            env = linked[0].summary.get("source_env") or (mine[0].env if mine else "")
+        elif mine:
+            best = max(mine, key=stage_success)
+            best_seed, best_success, env = best.seed, stage_success(best), best.env
+        else:
+            continue  # e.g. random: trained from scratch, no source stage
+        rows.append(
+            {
+                "method": method,
+                "source_env": env,
+                "best_seed": best_seed,
+                "best_success": best_success,
+                "seeds": ", ".join(f"{r.seed}: {stage_success(r):.3f}" for r in mine),
+            }
+        )
+    return pd.DataFrame(
+        rows, columns=["method", "source_env", "best_seed", "best_success", "seeds"]
+    )
