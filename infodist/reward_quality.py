@@ -50,6 +50,7 @@ def build_ensemble(method: dict[str, Any], obs_shape: tuple[int, int, int]) -> P
         int(method.get("ensemble_size", 5)),
         method.get("proximity_input", "raw"),
         method.get("proximity_head", "paper"),
+        door_state=bool(method.get("proximity_door_state", True)),
     )
 
 

@@ -384,3 +384,28 @@ def test_hindsight_steps_on_full_observations_and_bad_deltas():
     for delta in (0.0, 1.0, 1.5):
         with pytest.raises(ValueError, match=r"delta must lie in \(0, 1\)"):
             hindsight_targets(episode, delta)
+
+
+def test_a_proximity_blind_to_door_state_sees_a_closed_door_as_open():
+    """``method.proximity_door_state=false``: every door's state channel reads 0 (open), other
+    cells and the agent's heading are untouched, and the ensemble's prediction is the same
+    for a closed and an open door; with the default it differs."""
+    from infodist.methods.infodist.ensemble import DOOR, ProximityEnsemble, without_door_state
+
+    obs = torch.randint(0, 4, (6, 7, 7, 3), dtype=torch.uint8)
+    obs[:, 2, 3] = torch.tensor([DOOR, 1, 1], dtype=torch.uint8)  # a closed red door
+    obs[:, 3, 6] = torch.tensor([10, 0, 3], dtype=torch.uint8)  # the agent, heading up
+    opened = obs.clone()
+    opened[:, 2, 3, 2] = 0
+    masked = without_door_state(obs)
+    assert torch.equal(masked, without_door_state(opened))
+    assert torch.equal(masked[..., 2] != obs[..., 2], (obs[..., 0] == DOOR) & (obs[..., 2] != 0))
+    assert torch.equal(masked[:, 3, 6], obs[:, 3, 6])
+    for kind in ("raw", "onehot"):
+        torch.manual_seed(0)
+        blind = ProximityEnsemble((7, 7, 3), 2, kind, door_state=False)
+        torch.manual_seed(0)
+        seeing = ProximityEnsemble((7, 7, 3), 2, kind)
+        with torch.no_grad():
+            assert torch.equal(blind(obs), blind(opened))
+            assert not torch.equal(seeing(obs), seeing(opened))

@@ -44,6 +44,8 @@ min_failures: 128         # online updates start once the failure buffer holds t
 proximity_obs: policy     # policy (what the student sees) | full (13x13 grid beside a 7x7 policy)
 proximity_input: raw      # raw | onehot | agent_onehot (full grid re-centred on the agent)
 proximity_head: paper     # paper (Linear-64-Tanh x2) | goal_prox (Linear-64-ReLU in front)
+proximity_door_state: true  # false: doors look open to the proximity, whatever their state
+                          # (infodist.methods.infodist.ensemble.without_door_state)
 
 # -- reward quality (infodist.analysis.reward_probe): analysis/reward_* in metrics.csv ------------
 quality_layouts: 20       # fresh layouts scored exactly against the oracle's distances; 0 = off

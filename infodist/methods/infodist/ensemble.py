@@ -22,7 +22,23 @@ from infodist.loop.models import HIDDEN, ConvEncoder
 #: the map rather than a computation over the agent's coordinates and direction.
 INPUTS = ("raw", "onehot", "agent_onehot")
 NUM_OBJECTS, NUM_COLORS, NUM_STATES = 11, 6, 4  # minigrid's encoding; state: door 0-2, dir 0-3
-AGENT = 10
+AGENT, DOOR = 10, 4
+
+
+def without_door_state(obs: torch.Tensor) -> torch.Tensor:
+    """``obs`` with every door shown open (state 0), whether it is open, closed or locked.
+
+    The paper's labels never show a door closed again behind the agent, or opened and then
+    walked away from: no demonstration does that, and a student that does mostly fails, so
+    ``f`` learns such states are far from the goal although their distance is that of the same
+    position with the doors as on the route (within the one step a toggle costs). A proximity
+    that cannot see door states cannot make that mistake (``method.proximity_door_state``).
+    """
+    doors = obs[..., 0] == DOOR
+    if not doors.any():
+        return obs
+    state = torch.where(doors, torch.zeros_like(obs[..., 2]), obs[..., 2])
+    return torch.cat([obs[..., :2], state.unsqueeze(-1)], dim=-1)
 
 
 def onehot_cells(obs: torch.Tensor) -> torch.Tensor:
@@ -83,8 +99,11 @@ class AgentFrame(nn.Module):
 class ProximityInput(nn.Module):
     """The encoder input of one member: see :data:`INPUTS`."""
 
-    def __init__(self, obs_shape: tuple[int, int, int], kind: str = "raw") -> None:
+    def __init__(
+        self, obs_shape: tuple[int, int, int], kind: str = "raw", door_state: bool = True
+    ) -> None:
         super().__init__()
+        self.door_state = door_state
         if kind not in INPUTS:
             raise ValueError(f"proximity input must be one of {', '.join(INPUTS)}, got {kind!r}")
         if kind == "agent_onehot" and obs_shape[0] < 8:
@@ -103,6 +122,8 @@ class ProximityInput(nn.Module):
             self.shape = (size, size, NUM_OBJECTS + NUM_COLORS + NUM_STATES)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        if not self.door_state:
+            obs = without_door_state(obs)
         if self.kind == "raw":
             return obs
         batch = obs.shape[:-3]
@@ -192,11 +213,12 @@ class ProximityNet(nn.Module):
         hidden: int = HIDDEN,
         input_kind: str = "raw",
         head: str = "paper",
+        door_state: bool = True,
     ) -> None:
         super().__init__()
         if head not in HEADS:
             raise ValueError(f"proximity head must be one of {', '.join(HEADS)}, got {head!r}")
-        self.input = ProximityInput(obs_shape, input_kind)
+        self.input = ProximityInput(obs_shape, input_kind, door_state)
         self.encoder = ConvEncoder(self.input.shape, in_channels=self.input.shape[-1])
         layers: list[nn.Module] = []
         width = self.encoder.out_dim
@@ -234,13 +256,14 @@ class ProximityEnsemble(nn.Module):
         input_kind: str = "raw",
         head: str = "paper",
         hidden: int = HIDDEN,
+        door_state: bool = True,
     ) -> None:
         super().__init__()
         if size < 1:
             raise ValueError(f"an ensemble needs at least one member, got size={size}")
         self.obs_shape = tuple(obs_shape)
         self.members = nn.ModuleList(
-            ProximityNet(self.obs_shape, hidden, input_kind, head) for _ in range(size)
+            ProximityNet(self.obs_shape, hidden, input_kind, head, door_state) for _ in range(size)
         )
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:

@@ -115,7 +115,11 @@ class InfODistHook(TrainingHook):
             torch.manual_seed(self.seed + ENSEMBLE_SEED)
             try:
                 self.ensemble = ProximityEnsemble(
-                    obs_shape, s.ensemble_size, s.proximity_input, s.proximity_head
+                    obs_shape,
+                    s.ensemble_size,
+                    s.proximity_input,
+                    s.proximity_head,
+                    door_state=s.proximity_door_state,
                 )
             except ValueError as exc:
                 raise ConfigError(f"invalid proximity network: {exc}") from None

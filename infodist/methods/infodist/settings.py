@@ -74,6 +74,7 @@ class InfODistSettings:
     success_labels: str = "steps"
     proximity_input: str = "raw"
     proximity_head: str = "paper"
+    proximity_door_state: bool = True
     quality_layouts: int = 0
     quality_episodes: int = 4
     proximity_loss: str = "paper"
