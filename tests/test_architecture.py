@@ -98,3 +98,15 @@ def test_the_import_graph_has_no_cycle():
         if state.get(module) is None and visit(module, [module]):
             break
     assert not cycle, " -> ".join(cycle)
+
+
+def test_only_infodist_is_installed_and_the_top_level_folders_are_its_own():
+    """``pip install`` puts nothing top-level but ``infodist`` into site-packages; the design
+    card's ``transforms/`` and ``losses/`` are the installed ``infodist.transforms`` and
+    ``infodist.losses``, not packages of their own."""
+    import tomllib
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    assert project["tool"]["setuptools"]["packages"]["find"]["include"] == ["infodist*"]
+    for name in ("transforms", "losses"):
+        assert (ROOT / name).resolve() == (ROOT / "infodist" / name).resolve()
