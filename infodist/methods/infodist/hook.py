@@ -385,31 +385,15 @@ class InfODistHook(TrainingHook):
             return self.update_bootstrapped()
         success_obs, success_targets = self.sample_success(self.proximity_samples)
         failure_obs, failure_targets_ = self.sample_student(self.proximity_samples, success=False)
-        totals = {"loss": 0.0, "loss_success": 0.0, "loss_failure": 0.0}
-        f_success, f_failure = [], []
-        steps = 0
-        for _ in range(self.proximity_epochs):
-            success_rows = torch.randperm(len(success_obs)).split(self.proximity_batch_size)
-            failure_rows = torch.randperm(len(failure_obs)).split(self.proximity_batch_size)
-            for s_rows, f_rows in zip(success_rows, failure_rows, strict=False):
-                success_loss, failure_loss, predictions = paired_mse(
-                    self.ensemble,
-                    (success_obs[s_rows], success_targets[s_rows]),
-                    (failure_obs[f_rows], failure_targets_[f_rows]),
-                )
-                self._step(success_loss + failure_loss)
-                f = ProximityEnsemble.proximity_of(predictions)
-                f_success.append(f[: len(s_rows)])
-                f_failure.append(f[len(s_rows) :])
-                totals["loss_success"] += success_loss.item()
-                totals["loss_failure"] += failure_loss.item()
-                totals["loss"] += success_loss.item() + failure_loss.item()
-                steps += 1
-        metrics = {f"proximity/{k}": v / max(steps, 1) for k, v in totals.items()}
-        # The mean proximity the ensemble gave the round's samples, as it trained on them.
-        metrics["proximity/f_success"] = float(torch.cat(f_success).mean())
-        metrics["proximity/f_failure"] = float(torch.cat(f_failure).mean())
-        return metrics
+
+        def pair_loss(s_rows: torch.Tensor, f_rows: torch.Tensor):
+            return paired_mse(
+                self.ensemble,
+                (success_obs[s_rows], success_targets[s_rows]),
+                (failure_obs[f_rows], failure_targets_[f_rows]),
+            )
+
+        return self._paired_rounds(len(success_obs), len(failure_obs), pair_loss, "failure")
 
     def update_bootstrapped(self) -> dict[str, float]:
         """``proximity_loss=bootstrap``: successes and demonstrations regress to their
@@ -418,34 +402,49 @@ class InfODistHook(TrainingHook):
         assert self.transitions is not None
         success_obs, success_targets = self.sample_success(self.proximity_samples)
         obs, next_obs, kinds = self.transitions.sample(self.proximity_samples)
-        totals = {"loss": 0.0, "loss_success": 0.0, "loss_bootstrap": 0.0}
-        f_success, f_student = [], []
+        goal = 1.0 if self.goal_proximity is None else float(self.goal_proximity)
+
+        def pair_loss(s_rows: torch.Tensor, t_rows: torch.Tensor):
+            targets = bootstrap_targets(
+                self.ensemble, next_obs[t_rows], kinds[t_rows], self.delta, goal
+            )
+            predictions = self.ensemble(torch.cat([success_obs[s_rows], obs[t_rows]]))
+            split = len(s_rows)
+            success_loss = members_mse(predictions[:, :split], success_targets[s_rows])
+            bootstrap_loss = expectile_loss(predictions[:, split:], targets, self.expectile)
+            return success_loss, bootstrap_loss, predictions
+
+        metrics = self._paired_rounds(
+            len(success_obs), len(obs), pair_loss, "bootstrap", f_name="student"
+        )
+        metrics["proximity/transitions"] = len(self.transitions)
+        return metrics
+
+    def _paired_rounds(
+        self, n_success: int, n_other: int, pair_loss, other: str, f_name: str | None = None
+    ) -> dict[str, float]:
+        """``proximity_epochs`` passes over paired minibatches of the round's success samples
+        and its other samples (failures, or the student's transitions); ``pair_loss(s_rows,
+        o_rows)`` gives both losses and the ensemble's predictions on the two, successes
+        first. Logs the per-step mean losses and the mean proximity given to each side."""
+        totals = {"loss": 0.0, "loss_success": 0.0, f"loss_{other}": 0.0}
+        f_success, f_other = [], []
         steps = 0
         for _ in range(self.proximity_epochs):
-            success_rows = torch.randperm(len(success_obs)).split(self.proximity_batch_size)
-            rows = torch.randperm(len(obs)).split(self.proximity_batch_size)
-            for s_rows, t_rows in zip(success_rows, rows, strict=False):
-                targets = bootstrap_targets(
-                    self.ensemble,
-                    next_obs[t_rows],
-                    kinds[t_rows],
-                    self.delta,
-                    1.0 if self.goal_proximity is None else float(self.goal_proximity),
-                )
-                predictions = self.ensemble(torch.cat([success_obs[s_rows], obs[t_rows]]))
-                split = len(s_rows)
-                success_loss = members_mse(predictions[:, :split], success_targets[s_rows])
-                bootstrap_loss = expectile_loss(predictions[:, split:], targets, self.expectile)
-                self._step(success_loss + bootstrap_loss)
+            success_rows = torch.randperm(n_success).split(self.proximity_batch_size)
+            other_rows = torch.randperm(n_other).split(self.proximity_batch_size)
+            for s_rows, o_rows in zip(success_rows, other_rows, strict=False):
+                success_loss, other_loss, predictions = pair_loss(s_rows, o_rows)
+                self._step(success_loss + other_loss)
                 f = ProximityEnsemble.proximity_of(predictions.detach())
-                f_success.append(f[:split])
-                f_student.append(f[split:])
+                f_success.append(f[: len(s_rows)])
+                f_other.append(f[len(s_rows) :])
                 totals["loss_success"] += success_loss.item()
-                totals["loss_bootstrap"] += bootstrap_loss.item()
-                totals["loss"] += success_loss.item() + bootstrap_loss.item()
+                totals[f"loss_{other}"] += other_loss.item()
+                totals["loss"] += success_loss.item() + other_loss.item()
                 steps += 1
         metrics = {f"proximity/{k}": v / max(steps, 1) for k, v in totals.items()}
+        # The mean proximity the ensemble gave the round's samples, as it trained on them.
         metrics["proximity/f_success"] = float(torch.cat(f_success).mean())
-        metrics["proximity/f_student"] = float(torch.cat(f_student).mean())
-        metrics["proximity/transitions"] = len(self.transitions)
+        metrics[f"proximity/f_{f_name or other}"] = float(torch.cat(f_other).mean())
         return metrics
