@@ -81,6 +81,11 @@ def main() -> None:
     parser.add_argument("--demos", type=int, default=200)
     parser.add_argument("--teacher", default=None, help="checkpoint.pt for --data teacher_demos")
     parser.add_argument("--demo-actions", choices=("greedy", "sample"), default="greedy")
+    parser.add_argument(
+        "--no-door-state",
+        action="store_true",
+        help="the network sees every door as open (method.proximity_door_state=false)",
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     torch.manual_seed(args.seed)
@@ -111,7 +116,12 @@ def main() -> None:
     else:
         obs, targets = demo_data(args, full)
     ensemble = ProximityEnsemble(
-        tuple(obs.shape[1:]), args.members, args.input, args.head, args.hidden
+        tuple(obs.shape[1:]),
+        args.members,
+        args.input,
+        args.head,
+        args.hidden,
+        door_state=not args.no_door_state,
     )
     optimizer = torch.optim.Adam(ensemble.parameters(), lr=args.lr, foreach=True)
     data_s = time.perf_counter() - start
