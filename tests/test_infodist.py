@@ -42,7 +42,7 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def infodist_cfg(run_dir, *overrides):
-    return compose([*TINY, f"run_dir={run_dir}", "method=infodist", *overrides])
+    return compose([*TINY, f"run_dir={run_dir}", "method=infodist_paper", *overrides])
 
 
 def test_method_keys_reach_the_hook_and_transforms_share_the_ensemble(tmp_path):
@@ -141,7 +141,7 @@ def test_end_to_end_then_resume_continues_the_proximity_state(tmp_path, teacher)
     run_dir = tmp_path / "run"
     overrides = (f"method.teacher={teacher}", *SMALL, "method.min_failures=16")
     summary = Trainer(infodist_cfg(run_dir, *overrides)).train()
-    assert summary["method"] == "infodist" and summary["frames"] == 256
+    assert summary["method"] == "infodist_paper" and summary["frames"] == 256
     rows = read_metrics(run_dir)
     for key in (
         "proximity/loss",
@@ -465,3 +465,25 @@ def test_label_state_round_trips_through_the_hook(tmp_path, overrides):
         assert torch.equal(copy.transitions.states.targets, hook.transitions.states.targets)
     else:
         assert copy.graph.distances().tolist() == hook.graph.distances().tolist() == [4, 3, 2, 1]
+
+
+def test_the_default_is_the_informative_setting_and_the_paper_one_override_away(tmp_path):
+    """``method=infodist``: a full-grid, one-hot, door-blind proximity beside the 7x7 policy
+    (results/infodist_reward); ``method=infodist_paper``: the paper's 7x7 proximity."""
+    from infodist.envs.vector_env import FULL_GRID_KEY
+    from infodist.methods.infodist.settings import InfODistSettings
+
+    cfg = compose([*TINY, f"run_dir={tmp_path}", "method=infodist"])
+    hook = InfODistHook.from_config(cfg)
+    assert hook.obs_key == FULL_GRID_KEY and hook.env_observations() == (FULL_GRID_KEY,)
+    member = hook.ensemble.members[0].input
+    assert (member.kind, member.door_state) == ("onehot", False)
+    paper = InfODistSettings.from_method(
+        compose([*TINY, f"run_dir={tmp_path}", "method=infodist_paper"]).method
+    )
+    assert (paper.proximity_obs, paper.proximity_input, paper.proximity_door_state) == (
+        "policy",
+        "raw",
+        True,
+    )
+    assert InfODistSettings.from_method(cfg.method).demo_count == 2000

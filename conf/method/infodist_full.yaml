@@ -1,12 +1,13 @@
-# InfODist with the most informative learned reward measured on M1 (results/infodist_reward):
+# InfODist's full-grid proximity that still sees door states (results/infodist_reward: the
+# session-3 variant; method=infodist adds door blindness):
 # the proximity ensemble sees the full 13x13 grid as one-hot cells while the policy keeps its
 # 7x7 view (the reward model is only used in training, like an asymmetric critic), is
 # pre-trained on 2,000 teacher demonstrations for 20 epochs, takes 4 online steps per PPO
-# iteration (the 100k-state buffers are method=infodist's). Only what the paper's InfODist
+# iteration (the 100k-state buffers are infodist_paper's). Only what the paper's InfODist
 # may use: a teacher's demonstrations, the student's own episodes and goal termination.
-# Costs ~3x the frames/s of method=infodist on 2 CPU cores.
+# Costs ~3x the frames/s of method=infodist_paper on 2 CPU cores.
 defaults:
-  - infodist
+  - infodist_paper
   - _self_
 
 name: infodist_full
