@@ -83,3 +83,33 @@ def test_a_cached_stage_is_reused_only_while_its_checkpoint_holds_it(make_cfg, t
     (run_dir / CHECKPOINT_NAME).unlink()
     cached_stage(cfg, "teachers")
     assert load_checkpoint(run_dir / CHECKPOINT_NAME)["frames"] >= 256
+
+
+def test_a_teacher_is_plain_ppo_on_the_run_env_with_its_budget_and_no_analysis(
+    make_cfg, tmp_path, monkeypatch
+):
+    """``cached_teacher``: sparse PPO of the run's env and seed, ``frames`` long, from
+    scratch and with every analysis off, so one cached teacher serves every method."""
+    from infodist.stages import cache
+
+    seen = {}
+
+    def fake_stage(cfg, kind):
+        seen["cfg"], seen["kind"] = cfg, kind
+        return tmp_path
+
+    monkeypatch.setattr(cache, "cached_stage", fake_stage)
+    cfg = make_cfg(
+        "method=infodist_paper",
+        "env=multiroom_lava",
+        "seed=3",
+        "init_from=/some/source.pt",
+        "analysis.visitation=true",
+        "analysis.feature_rank_every=512",
+    )
+    assert cache.cached_teacher(cfg, 1234) == tmp_path / "checkpoint.pt"
+    teacher = seen["cfg"]
+    assert seen["kind"] == "teachers"
+    assert (teacher.method.name, teacher.env.name, teacher.seed) == ("sparse", "multiroom_lava", 3)
+    assert (teacher.total_frames, teacher.init_from) == (1234, None)
+    assert not teacher.analysis.visitation and teacher.analysis.feature_rank_every == 0

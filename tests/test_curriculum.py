@@ -169,3 +169,24 @@ def test_transfer_initial_weights_are_the_best_sources_checkpoint(make_cfg, tmp_
     assert any(not torch.equal(other[k], expected[k]) for k in expected), "sources must differ"
     recorded = json.loads((tmp_path / "run" / "sources.json").read_text())
     assert recorded["best"]["seed"] == 1 and len(recorded["all"]) == 3
+
+
+@pytest.mark.parametrize("analysis", [True, False])
+def test_a_source_stage_is_the_method_on_the_source_env_with_the_curriculum_analyses(
+    make_cfg, analysis
+):
+    """The source stage keeps the target's observation kind, trains for the curriculum's
+    source budget and logs the Fig. 5 analyses only when ``curriculum.source_analysis``."""
+    cfg = make_cfg(
+        "method=explore",
+        "env=multiroom_key",
+        "env.full_obs=true",
+        "curriculum.source_frames=4096",
+        "curriculum.analysis_every=1024",
+        f"curriculum.source_analysis={str(analysis).lower()}",
+    )
+    source = source_config(cfg, 2)
+    assert (source.env.name, source.env.full_obs) == ("multiroom_n2", True)
+    assert (source.seed, source.total_frames, source.method.name) == (2, 4096, "explore")
+    assert source.analysis.visitation is analysis
+    assert source.analysis.feature_rank_every == (1024 if analysis else 0)

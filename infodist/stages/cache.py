@@ -159,8 +159,8 @@ def with_method(cfg: DictConfig, method: str, **overrides) -> DictConfig:
     return merged
 
 
-def cached_teacher(cfg: DictConfig, frames: int, env: DictConfig | None = None) -> Path:
-    """Checkpoint of a plain-PPO ("sparse") agent on ``env`` (default: ``cfg.env``)."""
+def cached_teacher(cfg: DictConfig, frames: int) -> Path:
+    """Checkpoint of a plain-PPO ("sparse") agent on ``cfg.env`` trained for ``frames``."""
     # Analysis off and no init: the teacher of seed s is one cached run for every method
     # (and, for seed 0, the same run as the feature-rank expert).
     teacher_cfg = with_method(
@@ -170,6 +170,4 @@ def cached_teacher(cfg: DictConfig, frames: int, env: DictConfig | None = None) 
         init_from=None,
         analysis={"visitation": False, "feature_rank_every": 0, "expert_checkpoint": None},
     )
-    if env is not None:
-        OmegaConf.update(teacher_cfg, "env", env, merge=False)
     return cached_stage(teacher_cfg, "teachers") / CHECKPOINT_NAME
