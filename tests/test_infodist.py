@@ -487,3 +487,37 @@ def test_the_default_is_the_informative_setting_and_the_paper_one_override_away(
         True,
     )
     assert InfODistSettings.from_method(cfg.method).demo_count == 2000
+
+
+@pytest.mark.parametrize("labels", ["steps", "hindsight"])
+def test_student_episodes_reach_the_buffers_with_the_configured_labels(tmp_path, labels):
+    """A success's states go to the success buffer with the paper's discounted targets, or
+    with its loops cut (``success_labels=hindsight``); a failure's to the failure buffer at 0;
+    with the bootstrap loss every transition is kept with how its episode ended."""
+    from infodist.methods.infodist.episodes import Episode
+
+    hook = InfODistHook.from_config(
+        infodist_cfg(
+            tmp_path,
+            "method.ensemble_size=1",
+            "method.quality_layouts=0",
+            "method.delta=0.5",
+            f"method.success_labels={labels}",
+            "method.proximity_loss=bootstrap",
+        )
+    )
+    a, b, c, goal = (torch.full((7, 7, 3), v, dtype=torch.uint8) for v in (1, 2, 3, 9))
+    looped = torch.stack([a, b, a, c, goal])  # back at ``a``: 2 steps to the goal, not 4
+    failed = torch.stack([c, b, a])
+    episodes = [Episode(looped, True, True), Episode(failed, False, False)]
+    hook.splitter.split = lambda batch: episodes
+    hook.add_episodes(None)
+    assert len(hook.success_buffer) == 5 and len(hook.failure_buffer) == 3
+    expected = (
+        [1 / 16, 1 / 8, 1 / 4, 1 / 2, 1] if labels == "steps" else [1 / 4, 1 / 8, 1 / 4, 1 / 2, 1]
+    )
+    assert torch.equal(hook.success_buffer.obs[:5], looped)
+    assert hook.success_buffer.targets[:5].tolist() == expected
+    assert torch.equal(hook.failure_buffer.obs[:3], failed)
+    assert hook.failure_buffer.targets[:3].tolist() == [0.0, 0.0, 0.0]
+    assert len(hook.transitions) == 4 + 2  # every (s, s') pair of both episodes
