@@ -52,8 +52,6 @@ from infodist.runs.keys import resume_comparable
 #: checkpoints, stateless transforms).
 RESUME_STATE_KEYS = ("model", "loss", "optimizer", "hooks", "frames", "updates", "rng")
 logging.getLogger("torchrl").setLevel(logging.WARNING)
-#: Config keys that may change between a run and its resume (budgets, logging, collection
-#: mechanics); the cache key (infodist.stages.cache.stage_key) ignores them too.
 
 
 @dataclass

@@ -307,7 +307,7 @@ class InfODistHook(TrainingHook):
                 self.demo_max_episodes,
                 record_full_grid=self.full_grid and not self.full_obs,
             ),
-            state_shape=observation_shape(self.env_name, self.full_grid),
+            state_shape=self.ensemble.obs_shape,
         )
 
     # -- proximity training -------------------------------------------------------------------
