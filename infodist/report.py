@@ -22,7 +22,10 @@ the curriculum's ``sources.json`` lists (they live in the shared stage cache).
   and per method the IQM over all (target, seed) scores with a stratified-bootstrap 95% CI;
 * ``improvement.csv`` (and a table in ``results.md``): the probability that InfODist beats
   each baseline (rliable's P(X > Y)) on AUC, frames to greedy 0.9 and final success, with
-  stratified-bootstrap CIs.
+  stratified-bootstrap CIs;
+* ``verdicts.csv`` (and a section in ``results.md``): each of the paper's claims decided by
+  the fixed rule of ``infodist.runs.verdicts`` (reproduced / not reproduced / undecided),
+  with every comparison's P(X > Y), CI and permutation p-value behind it.
 
 Only numpy, pandas and matplotlib (Agg): it runs anywhere the results were copied to.
 """
@@ -61,6 +64,7 @@ from infodist.runs.tables import (
     source_stage_table,
     transfer_scores,
 )
+from infodist.runs.verdicts import source_scores, verdict_table
 
 OUTPUT_NAMES = (
     "transfer.png",
@@ -71,6 +75,7 @@ OUTPUT_NAMES = (
     "jsrl_guide.png",
     "results.csv",
     "improvement.csv",
+    "verdicts.csv",
     "results.md",
 )
 
@@ -92,10 +97,10 @@ def make_report(
     out.mkdir(parents=True, exist_ok=True)
     written: list[str] = []
     table = improvement = None
+    scores = transfer_scores(transfer)
     if transfer:
         plot_transfer(transfer, out / "transfer.png")
         plot_transfer(transfer, out / "transfer_ci.png", band="ci")
-        scores = transfer_scores(transfer)
         table = results_table(scores, n_resamples, seed)
         table.to_csv(out / "results.csv", index=False, float_format="%.6g")
         written += ["transfer.png", "transfer_ci.png", "results.csv"]
@@ -120,6 +125,9 @@ def make_report(
             else:
                 columns = ", ".join(col for col, _ in panels)
                 note(f"no source run logged {columns}: skipping {name}")
+    verdicts = verdict_table(scores, source_scores(sources), n_resamples=n_resamples, seed=seed)
+    verdicts.to_csv(out / "verdicts.csv", index=False, float_format="%.6g")
+    written.append("verdicts.csv")
     write_markdown(
         out / "results.md",
         root,
@@ -128,6 +136,7 @@ def make_report(
         n_resamples,
         seed,
         improvement,
+        verdicts,
     )
     written.append("results.md")
     remove_stale(out, written)

@@ -12,7 +12,7 @@ import pytest
 from PIL import Image
 
 from infodist import report
-from infodist.runs import read, tables
+from infodist.runs import read, tables, verdicts
 from tests.conftest import run_module
 
 METHODS = ("infodist", "sparse")
@@ -212,7 +212,14 @@ def test_report_files_and_numbers(multirun, tmp_path):
     assert improvement.loc["frames_to_threshold", "p"] == 0.5
     assert improvement.loc["auc", "n_targets"] == 2
 
+    claims = pd.read_csv(out / "verdicts.csv")
+    assert list(claims.columns) == list(verdicts.VERDICT_COLUMNS)
+    assert list(dict.fromkeys(claims["claim"])) == [c.text for c in verdicts.CLAIMS]
+    # 2 v 2 runs on the one hard target there (key): p >= 1/6, never a verdict
+    assert set(claims["verdict"]) == {verdicts.UNDECIDED}
+
     md = (out / "results.md").read_text()
+    assert "## Verdicts, claim by claim" in md
     assert "| sparse | 2 | 1.00 [1.00, 1.00] | 0.50 [0.50, 0.50] | 1.00 [1.00, 1.00] |" in md
     assert "0.850 [0.80, 0.90] (2)" in md
     assert "| infodist | multiroom_n2 | 1 | 0.950 | 0: 0.700, 1: 0.950 |" in md

@@ -11,6 +11,7 @@ import pytest
 from infodist.runs.scores import (
     auc,
     iqm,
+    permutation_p_value,
     probability_of_improvement,
     probability_of_improvement_ci,
     stratified_bootstrap_ci,
@@ -101,3 +102,40 @@ def test_probability_of_improvement_ci_brackets_it_and_is_reproducible():
     assert probability_of_improvement_ci(x, y, n_resamples=500, seed=1) == (low, high)
     # one run each and no spread: every resample is the same, so the CI is a point
     assert probability_of_improvement_ci({"a": [1.0]}, {"a": [0.0]}, n_resamples=50) == (1.0, 1.0)
+
+
+def test_permutation_p_value_enumerates_small_splits_exactly():
+    # 3 vs 3, complete separation: 1 split of C(6, 3) = 20 is as extreme (p = 1/20).
+    assert permutation_p_value({"a": [3, 4, 5]}, {"a": [0, 1, 2]}) == pytest.approx(1 / 20)
+    assert permutation_p_value({"a": [0, 1, 2]}, {"a": [3, 4, 5]}) == pytest.approx(1.0)
+    # two targets: only the joint extreme split of 20 x 20 reaches the observed mean
+    two = permutation_p_value({"a": [3, 4, 5], "b": [3, 4, 5]}, {"a": [0, 1, 2], "b": [0, 1, 2]})
+    assert two == pytest.approx(1 / 400)
+    # ties everywhere: every split gives P = 0.5, so p = 1
+    assert permutation_p_value({"a": [1, 1]}, {"a": [1, 1]}) == pytest.approx(1.0)
+    # one of x's three runs below all of y's (P = 6/9): against a brute-force count
+    x, y = [5.0, 4.0, 0.5], [3.0, 2.0, 1.0]
+    pooled = x + y
+    observed = probability_of_improvement({"a": x}, {"a": y})
+    splits = list(itertools.combinations(range(6), 3))
+    hits = sum(
+        probability_of_improvement(
+            {"a": [pooled[i] for i in pick]}, {"a": [pooled[i] for i in range(6) if i not in pick]}
+        )
+        >= observed
+        for pick in splits
+    )
+    assert permutation_p_value({"a": x}, {"a": y}) == pytest.approx(hits / len(splits))
+
+
+def test_permutation_p_value_sampled_when_splits_are_many():
+    rng = np.random.default_rng(0)
+    x = {t: rng.normal(1.5, 1.0, 5) for t in "abcd"}
+    y = {t: rng.normal(0.0, 1.0, 5) for t in "abcd"}
+    # 252^4 splits: sampled, reproducible, small for a clear difference, never 0
+    p = permutation_p_value(x, y, n_permutations=2000, seed=1)
+    assert p == permutation_p_value(x, y, n_permutations=2000, seed=1)
+    assert 0 < p < 0.01
+    assert permutation_p_value(y, x, n_permutations=2000, seed=1) > 0.99
+    same = {t: rng.normal(0.0, 1.0, 5) for t in "abcd"}
+    assert 0.05 < permutation_p_value(same, y, n_permutations=2000, seed=1) < 0.95

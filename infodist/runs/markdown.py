@@ -102,6 +102,7 @@ def write_markdown(
     n_resamples: int,
     seed: int,
     improvement: pd.DataFrame | None = None,
+    verdicts: pd.DataFrame | None = None,
 ) -> None:
     lines = ["# infodist report", "", f"Runs under `{portable_path(root)}`.", ""]
     lines += source_markdown(stages)
@@ -124,6 +125,8 @@ def write_markdown(
         ]
     if improvement is not None and len(improvement):
         lines += improvement_markdown(improvement)
+    if verdicts is not None and len(verdicts):
+        lines += verdicts_markdown(verdicts)
     path.write_text("\n".join(lines))
 
 
@@ -161,3 +164,37 @@ def improvement_markdown(improvement: pd.DataFrame) -> list[str]:
         "A run that never reached 0.9 loses on frames to every run that did.",
         "",
     ]
+
+
+def verdicts_markdown(verdicts: pd.DataFrame) -> list[str]:
+    """A line per claim (its verdict), then each comparison's numbers beneath it."""
+    lines = ["## Verdicts, claim by claim", ""]
+    header = ["claim", "verdict", "comparison", "metric", "tasks", "runs", "P [CI]", "p", "outcome"]
+    rows = []
+    for claim, group in verdicts.groupby("claim", sort=False):
+        for i, r in enumerate(group.itertuples()):
+            rows.append(
+                [
+                    f"{claim} ({r.where})" if i == 0 else "",
+                    f"**{r.verdict}**" if i == 0 else "",
+                    f"{r.better} beats {r.worse}",
+                    r.metric,
+                    r.tasks,
+                    f"{r.n_better} v {r.n_worse}",
+                    f"{fmt(r.p, 2)} [{fmt(r.ci_low, 2)}, {fmt(r.ci_high, 2)}]",
+                    fmt(r.p_value, 3),
+                    r.outcome,
+                ]
+            )
+    lines += markdown_table(header, rows)
+    lines += [
+        "Rule (`infodist.runs.verdicts`, fixed before the numbers): a comparison *holds* when "
+        "the 95% CI of P(X > Y) lies above 0.5 and the stratified permutation p <= 0.05, is "
+        "*contradicted* when the CI lies below 0.5 and the reverse p <= 0.05; transfer "
+        "comparisons are decided on AUC and may be vetoed by frames to 0.9 (the hard targets). "
+        "A claim is reproduced when every comparison holds, not reproduced when one is "
+        "contradicted, else undecided. Source-stage claims compare the 3 source seeds on M1, "
+        "where the smallest possible p is 0.05.",
+        "",
+    ]
+    return lines

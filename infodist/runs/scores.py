@@ -4,6 +4,7 @@ confidence interval, and the probability of improvement P(X > Y) with its CI (Ag
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Mapping, Sequence
 
@@ -12,6 +13,9 @@ import numpy as np
 N_RESAMPLES = 2000
 BOOTSTRAP_SEED = 0
 CI_LEVEL = 0.95
+N_PERMUTATIONS = 10_000
+#: Largest number of label splits a permutation test enumerates instead of sampling.
+EXACT_PERMUTATION_LIMIT = 20_000
 
 
 def auc(frames: Sequence[float], success: Sequence[float]) -> float:
@@ -123,6 +127,54 @@ def probability_of_improvement_ci(
     return percentile_interval(np.mean(per_target, axis=0), level)
 
 
+def permutation_p_value(
+    x_by_target: Mapping[str, Sequence[float]],
+    y_by_target: Mapping[str, Sequence[float]],
+    n_permutations: int = N_PERMUTATIONS,
+    seed: int = BOOTSTRAP_SEED,
+    exact_limit: int = EXACT_PERMUTATION_LIMIT,
+) -> float:
+    """One-sided p-value of ``probability_of_improvement(x, y)`` being this high by chance.
+
+    Under the null the method labels are exchangeable within each target, so the runs of
+    each target are re-split between X and Y (sizes kept) and P(X > Y) recomputed; p is the
+    share of splits at least as high as the observed one. Every split is enumerated while
+    there are at most ``exact_limit`` (3 vs 3 seeds on one target: 20, so p >= 0.05);
+    beyond that ``n_permutations`` random splits with the ``(1 + hits) / (1 + n)`` estimate.
+    Unlike a bootstrap CI of P, which collapses to a point when 3 runs beat 3 runs, it says
+    how little a few seeds can show.
+    """
+    targets = _shared_targets(x_by_target, y_by_target)
+    if not targets:
+        return math.nan
+    observed = np.mean([_pairwise_wins(x, y) for x, y in targets])
+    sizes = [(x.size, y.size) for x, y in targets]
+    splits = math.prod(math.comb(n + m, n) for n, m in sizes)
+    per_target = []
+    if splits <= exact_limit:
+        for x, y in targets:
+            pooled = np.concatenate([x, y])
+            picks = np.array(list(itertools.combinations(range(pooled.size), x.size)))
+            chosen = np.zeros((len(picks), pooled.size), dtype=bool)
+            chosen[np.arange(len(picks))[:, None], picks] = True
+            xs = pooled[None, :].repeat(len(picks), 0)[chosen].reshape(len(picks), x.size)
+            ys = pooled[None, :].repeat(len(picks), 0)[~chosen].reshape(len(picks), y.size)
+            per_target.append(_pairwise_wins(xs, ys))
+        # Every combination of the targets' splits: an outer mean over the grid.
+        grid = np.meshgrid(*per_target, indexing="ij")
+        stats = np.mean([g.ravel() for g in grid], axis=0)
+        return float(np.mean(stats >= observed - 1e-12))
+    rng = np.random.default_rng(seed)
+    for x, y in targets:
+        pooled = np.concatenate([x, y])
+        order = np.argsort(rng.random((n_permutations, pooled.size)), axis=1)
+        shuffled = pooled[order]
+        per_target.append(_pairwise_wins(shuffled[:, : x.size], shuffled[:, x.size :]))
+    stats = np.mean(per_target, axis=0)
+    hits = int(np.sum(stats >= observed - 1e-12))
+    return (1 + hits) / (1 + n_permutations)
+
+
 def _shared_targets(
     x_by_target: Mapping[str, Sequence[float]], y_by_target: Mapping[str, Sequence[float]]
 ) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -142,6 +194,7 @@ __all__ = [
     "auc",
     "iqm",
     "percentile_interval",
+    "permutation_p_value",
     "probability_of_improvement",
     "probability_of_improvement_ci",
     "stratified_bootstrap_ci",
