@@ -32,14 +32,15 @@ def main(cfg: DictConfig) -> float | None:
     except InfodistError as exc:
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(2)
-    print(
-        "summary: "
-        + ", ".join(
-            f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in summary.items()
-        ),
-        flush=True,
-    )
+    print(summary_line(summary), flush=True)
     return summary.get("final_success")
+
+
+def summary_line(summary: dict) -> str:
+    """The one line a finished job prints (sweep logs are grepped for it)."""
+    return "summary: " + ", ".join(
+        f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in summary.items()
+    )
 
 
 #: Launcher presets and the Hydra plugin (and pip extra) each needs.
@@ -49,6 +50,7 @@ LAUNCHER_PLUGINS = {
     "slurm": ("hydra_plugins.hydra_submitit_launcher", "sweep"),
     "submitit_local": ("hydra_plugins.hydra_submitit_launcher", "sweep"),
     "submitit_slurm": ("hydra_plugins.hydra_submitit_launcher", "sweep"),
+    "population": ("hydra_plugins.infodist_population", None),
 }
 
 
@@ -68,7 +70,11 @@ def check_launcher(argv: list[str]) -> None:
         if not found:
             print(
                 f"error: hydra/launcher={value} needs the Hydra launcher plugin {module}; "
-                f'install it with: pip install -e ".[{extra}]"',
+                + (
+                    f'install it with: pip install -e ".[{extra}]"'
+                    if extra
+                    else "reinstall infodist (pip install -e .), which ships it"
+                ),
                 file=sys.stderr,
             )
             sys.exit(2)

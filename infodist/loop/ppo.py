@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 from tensordict import TensorDictBase
@@ -36,14 +37,15 @@ class PPOConfig:
     clip_value_loss: bool = True
 
 
-def make_ppo_loss(model: ActorValueOperator, ppo: PPOConfig) -> ClipPPOLoss:
+def make_ppo_loss(model: ActorValueOperator, ppo: PPOConfig, **options: Any) -> ClipPPOLoss:
     """torch-ac's PPO objective: clipped surrogate, clipped L2 value loss, entropy bonus.
 
     The critic here is the value *head*: ClipPPOLoss evaluates the actor first, which writes
     the shared encoder's ``embedding`` into the minibatch, and the head reads it, so the
     encoder runs once per minibatch instead of twice (a third less update time; the losses
     are identical and the gradients equal up to float summation order). ``ppo_update``
-    drops any stored ``embedding`` first, so a stale one can never be read.
+    drops any stored ``embedding`` first, so a stale one can never be read. ``options``
+    go to ``ClipPPOLoss`` as they are (a population's ``reduction``).
     """
     loss = ClipPPOLoss(
         actor_network=model.get_policy_operator(),
@@ -54,6 +56,7 @@ def make_ppo_loss(model: ActorValueOperator, ppo: PPOConfig) -> ClipPPOLoss:
         loss_critic_type="l2",
         normalize_advantage=ppo.normalize_advantage,
         clip_value=ppo.clip_value_loss,
+        **options,
     )
     loss.set_keys(sample_log_prob="action_log_prob")
     return loss

@@ -57,6 +57,11 @@ class FastRollout:
         self.total_frames = total_frames
         self._current = env.reset_arrays()
 
+    @property
+    def current(self) -> dict[str, np.ndarray]:
+        """The envs' current (root) arrays: what the next step's policy sees."""
+        return self._current
+
     def __iter__(self) -> Iterator[TensorDict]:
         collected = 0
         while collected < self.total_frames:
@@ -64,12 +69,12 @@ class FastRollout:
             collected += batch.numel()
             yield batch
 
-    def _buffers(self, like: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    def buffers(self, like: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Empty ``[num_envs, steps, ...]`` arrays for per-step ``[num_envs, ...]`` ones."""
         n, steps = self.env.num_envs, self.steps
         return {k: np.empty((n, steps, *v.shape[1:]), v.dtype) for k, v in like.items()}
 
-    def _batch(self, root, nxt, actions, log_probs) -> TensorDict:
+    def batch(self, root, nxt, actions, log_probs) -> TensorDict:
         n, steps = self.env.num_envs, self.steps
         batch = {key: torch.from_numpy(value) for key, value in root.items()}
         for key in FLAG_KEYS:
@@ -89,24 +94,34 @@ class FastRollout:
     @torch.no_grad()
     def rollout(self) -> TensorDict:
         n, steps = self.env.num_envs, self.steps
-        root, nxt = self._buffers(self._current), {}
+        root, nxt = self.buffers(self._current), {}
         actions = torch.empty(n, steps, dtype=torch.int64)
         log_probs = torch.empty(n, steps)
         for t in range(steps):
-            for key, value in self._current.items():
-                root[key][:, t] = value
+            self.record_root(root, t)
             action, log_prob = self._policy(self._current["observation"])
             actions[:, t] = action
             log_probs[:, t] = log_prob
-            out = self.env.step_arrays(action.numpy())
-            nxt = nxt or self._buffers(out)
-            for key, value in out.items():
-                nxt[key][:, t] = value
-            done = out["done"][:, 0]
-            self._current = {key: out[key] for key in self._current}
-            if done.any():
-                self._current = where_done(done, self.env.reset_arrays(done), self._current)
-        return self._batch(root, nxt, actions, log_probs)
+            self.step_env(action, nxt, t)
+        return self.batch(root, nxt, actions, log_probs)
+
+    def record_root(self, root: dict[str, np.ndarray], t: int) -> None:
+        """Store the current observations as step ``t``'s root."""
+        for key, value in self._current.items():
+            root[key][:, t] = value
+
+    def step_env(self, action: torch.Tensor, nxt: dict[str, np.ndarray], t: int) -> None:
+        """Step every env with ``action``, store step ``t``'s ``next`` entries in ``nxt``
+        (allocated on the first step) and reset the envs whose episodes ended."""
+        out = self.env.step_arrays(action.numpy())
+        if not nxt:
+            nxt.update(self.buffers(out))
+        for key, value in out.items():
+            nxt[key][:, t] = value
+        done = out["done"][:, 0]
+        self._current = {key: out[key] for key in self._current}
+        if done.any():
+            self._current = where_done(done, self.env.reset_arrays(done), self._current)
 
     def shutdown(self) -> None:
         self.env.close()
@@ -133,7 +148,7 @@ class PipelinedRollout(FastRollout):
     def rollout(self) -> TensorDict:
         n, steps = self.env.num_envs, self.steps
         shards = self.env.shards
-        root, nxt = self._buffers(self._current), {}
+        root, nxt = self.buffers(self._current), {}
         actions = torch.empty(n, steps, dtype=torch.int64)
         log_probs = torch.empty(n, steps)
         current = {key: value.copy() for key, value in self._current.items()}
@@ -142,7 +157,7 @@ class PipelinedRollout(FastRollout):
             lo, hi = shards[shard]
             out, fresh = self.env.step_shard_wait(shard)
             if not nxt:
-                nxt.update(self._buffers(out))
+                nxt.update(self.buffers(out))
             for key, value in out.items():
                 nxt[key][lo:hi, t] = value
             for key, value in fresh.items():
@@ -162,4 +177,4 @@ class PipelinedRollout(FastRollout):
         for shard in range(len(shards)):
             receive(shard, steps - 1)
         self._current = current
-        return self._batch(root, nxt, actions, log_probs)
+        return self.batch(root, nxt, actions, log_probs)

@@ -150,6 +150,25 @@ def trainable_frames(batch: TensorDictBase) -> TensorDictBase:
     return batch
 
 
+@dataclass
+class Session:
+    """One sitting of a run's training loop: what ``train`` opens, updates and closes."""
+
+    logger: ExperimentLogger
+    buffer: Any
+    raw_fps: float | None
+    start_frames: int
+    wall_start: float
+    next_eval: int
+    progress: Any = None
+    train_seconds: float = 0.0
+
+    def close(self) -> None:
+        if self.progress is not None:
+            self.progress.close()
+        self.logger.close()
+
+
 class Trainer:
     """A resumable PPO stage writing ``metrics.csv``, ``checkpoint.pt``, ``summary.json``."""
 
@@ -323,85 +342,109 @@ class Trainer:
             auto_register_policy_transforms=False,
         )
 
-    def train(self) -> dict[str, Any]:
-        cfg = self.cfg
+    def finished_summary(self) -> dict[str, Any] | None:
+        """The summary of a run that already trained its whole budget, else None."""
         summary_path = self.run_dir / SUMMARY_NAME
-        if self.ctx.frames >= cfg.total_frames and summary_path.exists():
+        if self.ctx.frames >= self.cfg.total_frames and summary_path.exists():
             return json.loads(summary_path.read_text())
-        raw_fps = self.raw_env_rate()
-        logger = ExperimentLogger(cfg, self.run_dir, self.ctx.updates if self.resumed else None)
-        buffer = make_minibatch_buffer(cfg.num_envs * cfg.num_steps, self.ppo.minibatch_size)
-        start_frames = self.ctx.frames
-        train_seconds = 0.0
-        wall_start = time.perf_counter()
-        next_eval = self._next_eval_frames()
-        progress = self._progress_bar()
+        return None
+
+    def start_session(self, raw_fps: float | None = None, progress: bool = True) -> Session:
+        """Open this sitting's logger and minibatch buffer (and the start-of-training
+        evaluation of a fresh run); ``raw_fps`` given skips measuring it again."""
+        cfg = self.cfg
+        session = Session(
+            logger=ExperimentLogger(cfg, self.run_dir, self.ctx.updates if self.resumed else None),
+            buffer=make_minibatch_buffer(cfg.num_envs * cfg.num_steps, self.ppo.minibatch_size),
+            raw_fps=raw_fps if raw_fps is not None else self.raw_env_rate(),
+            start_frames=self.ctx.frames,
+            wall_start=time.perf_counter(),
+            next_eval=self._next_eval_frames(),
+            progress=self._progress_bar() if progress else None,
+        )
+        if cfg.eval.at_start and self.ctx.updates == 0:
+            row = {"update": 0, "frames": 0}
+            self._record_eval(row)
+            session.logger.log({**row, "time/wall": time.perf_counter() - session.wall_start})
+        return session
+
+    def end_iteration(
+        self, session: Session, row: dict[str, Any], collect_s: float, update_s: float
+    ) -> None:
+        """Timing, the periodic evaluation, the metrics row and the periodic checkpoint."""
+        row["time/collect_s"] = collect_s
+        row["time/update_s"] = update_s
+        session.train_seconds += collect_s + update_s
+        row["time/fps"] = (self.ctx.frames - session.start_frames) / session.train_seconds
+        if session.next_eval and self.ctx.frames >= session.next_eval:
+            self._record_eval(row)
+            session.next_eval = self._next_eval_frames()
+        row["time/wall"] = time.perf_counter() - session.wall_start
+        session.logger.log(row)
+        if self.ctx.updates % self.cfg.checkpoint.every_updates == 0:
+            self.save_checkpoint()
+        self._advance_progress(session.progress, row)
+
+    def finish(self, session: Session) -> dict[str, Any]:
+        """Final evaluation, last checkpoint, then ``summary.json`` (written last)."""
+        cfg = self.cfg
+        final = self.evaluate()
+        if self.frames_to_threshold is None and (
+            final["success_rate"] >= cfg.eval.success_threshold
+        ):
+            self.frames_to_threshold = self.ctx.frames
+        self.save_checkpoint()
+        trained = self.ctx.frames - session.start_frames
+        fps = trained / session.train_seconds if session.train_seconds else None
+        raw_fps = session.raw_fps
+        summary = {
+            "method": cfg.method.name,
+            "env": cfg.env.name,
+            "seed": int(cfg.seed),
+            "stage": "single",
+            "frames": self.ctx.frames,
+            "updates": self.ctx.updates,
+            "wall_time_s": time.perf_counter() - session.wall_start,
+            "train_time_s": session.train_seconds,
+            "setup_time_s": self.setup_seconds,
+            "raw_env_fps": raw_fps,
+            "fps_over_raw": (fps / raw_fps) if fps and raw_fps else None,
+            "fps": fps,
+            "final_success": final["success_rate"],
+            "final_return": final["mean_return"],
+            "final_length": final["mean_length"],
+            "eval_episodes": final["episodes"],
+            "frames_to_threshold": self.frames_to_threshold,
+            "success_threshold": cfg.eval.success_threshold,
+            "resumed": self.resumed,
+            "torch_threads": self.threads,
+            **self.summary_extra,
+        }
+        atomic_write_text(self.run_dir / SUMMARY_NAME, json.dumps(summary, indent=2))
+        session.logger.summary(summary)
+        return summary
+
+    def train(self) -> dict[str, Any]:
+        finished = self.finished_summary()
+        if finished is not None:
+            return finished
+        session = self.start_session()
         collector = None
         try:
-            if cfg.eval.at_start and self.ctx.updates == 0:
-                row = {"update": 0, "frames": 0}
-                self._record_eval(row)
-                logger.log({**row, "time/wall": time.perf_counter() - wall_start})
-            if self.ctx.frames < cfg.total_frames:
+            if self.ctx.frames < self.cfg.total_frames:
                 collector = self.make_collector()
                 tick = time.perf_counter()
                 for batch in collector:
                     collected = time.perf_counter()
-                    row = self._iteration(batch, buffer)
+                    row = self._iteration(batch, session.buffer)
                     done = time.perf_counter()
-                    row["time/collect_s"] = collected - tick
-                    row["time/update_s"] = done - collected
-                    train_seconds += done - tick
-                    row["time/fps"] = (self.ctx.frames - start_frames) / train_seconds
-                    if next_eval and self.ctx.frames >= next_eval:
-                        self._record_eval(row)
-                        next_eval = self._next_eval_frames()
-                    row["time/wall"] = time.perf_counter() - wall_start
-                    logger.log(row)
-                    if self.ctx.updates % cfg.checkpoint.every_updates == 0:
-                        self.save_checkpoint()
-                    self._advance_progress(progress, row)
+                    self.end_iteration(session, row, collected - tick, done - collected)
                     tick = time.perf_counter()
-            final = self.evaluate()
-            if self.frames_to_threshold is None and (
-                final["success_rate"] >= cfg.eval.success_threshold
-            ):
-                self.frames_to_threshold = self.ctx.frames
-            self.save_checkpoint()
-            trained = self.ctx.frames - start_frames
-            summary_fps = trained / train_seconds if train_seconds else None
-            summary = {
-                "method": cfg.method.name,
-                "env": cfg.env.name,
-                "seed": int(cfg.seed),
-                "stage": "single",
-                "frames": self.ctx.frames,
-                "updates": self.ctx.updates,
-                "wall_time_s": time.perf_counter() - wall_start,
-                "train_time_s": train_seconds,
-                "setup_time_s": self.setup_seconds,
-                "raw_env_fps": raw_fps,
-                "fps_over_raw": (summary_fps / raw_fps) if summary_fps and raw_fps else None,
-                "fps": summary_fps,
-                "final_success": final["success_rate"],
-                "final_return": final["mean_return"],
-                "final_length": final["mean_length"],
-                "eval_episodes": final["episodes"],
-                "frames_to_threshold": self.frames_to_threshold,
-                "success_threshold": cfg.eval.success_threshold,
-                "resumed": self.resumed,
-                "torch_threads": self.threads,
-                **self.summary_extra,
-            }
-            atomic_write_text(summary_path, json.dumps(summary, indent=2))
-            logger.summary(summary)
-            return summary
+            return self.finish(session)
         finally:
             if collector is not None:
                 collector.shutdown()
-            if progress is not None:
-                progress.close()
-            logger.close()
+            session.close()
 
     def _iteration(self, batch: TensorDictBase, buffer) -> dict[str, Any]:
         """One PPO iteration on a collected batch: hooks, transforms, GAE, PPO epochs."""

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -82,9 +83,22 @@ def transfer_config(cfg: DictConfig, init_from: str | None) -> DictConfig:
     )
 
 
-def run_curriculum(cfg: DictConfig) -> dict[str, Any]:
+@dataclass
+class Job:
+    """What one job trains: a prepared config and the labels its summary gets (a
+    ``Trainer``'s arguments), or, for a job that only makes its sources, its result."""
+
+    cfg: DictConfig | None
+    summary_extra: dict[str, Any] | None = None
+    result: dict[str, Any] | None = None
+
+
+def plan_job(cfg: DictConfig) -> Job:
+    """Everything a job does before its one training run: the source stages (cached; trained
+    here when ``stage`` allows), the best source, the transfer's config. The population
+    launcher plans every job of a sweep this way, then trains the runs together."""
     if cfg.env.name == cfg.curriculum.source:
-        return Trainer(prepare(cfg)).train()
+        return Job(prepare(cfg))
     run_dir = Path(cfg.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     source: dict[str, Any] | None = None
@@ -95,7 +109,9 @@ def run_curriculum(cfg: DictConfig) -> dict[str, Any]:
             run_dir / SOURCES_NAME, json.dumps({"best": source, "all": sources}, indent=2)
         )
     if cfg.stage == "source":
-        return {"stage": "source", "method": cfg.method.name, "best_source": source}
+        return Job(
+            None, result={"stage": "source", "method": cfg.method.name, "best_source": source}
+        )
     extra = {
         "method": cfg.method.name,
         "stage": "transfer",
@@ -105,4 +121,11 @@ def run_curriculum(cfg: DictConfig) -> dict[str, Any]:
         "source_success": source["final_success"] if source else None,
     }
     init_from = str(Path(source["run_dir"]) / CHECKPOINT_NAME) if source else None
-    return Trainer(prepare(transfer_config(cfg, init_from)), summary_extra=extra).train()
+    return Job(prepare(transfer_config(cfg, init_from)), summary_extra=extra)
+
+
+def run_curriculum(cfg: DictConfig) -> dict[str, Any]:
+    job = plan_job(cfg)
+    if job.cfg is None:
+        return job.result or {}
+    return Trainer(job.cfg, summary_extra=job.summary_extra).train()

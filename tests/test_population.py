@@ -1,0 +1,249 @@
+"""Population training (infodist/loop/population.py, infodist/launcher.py): K plain-PPO runs
+in one process are the K solo runs up to float rounding, write the same files, resume per
+run, and a sweep through ``hydra/launcher=population`` gives what ``basic`` gives."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+from torch import nn
+
+from infodist.config import compose
+from infodist.errors import ConfigError
+from infodist.launcher import Planned, group_runs, not_poolable
+from infodist.loop import population
+from infodist.loop.checkpoint import load_checkpoint
+from infodist.loop.models import ConvEncoder, mlp_head
+from infodist.loop.population import (
+    PopulationTrainer,
+    StackedEncoder,
+    StackedMLP,
+    clip_grad_norm_per_run,
+)
+from infodist.loop.trainer import Trainer
+from tests.conftest import ROOT, TINY, run_module
+
+#: Three PPO iterations of 4 x 32 frames on the 1-room task, evaluated after each; the
+#: transfer stage's per-run advantage standardisation on.
+SMALL = (
+    *TINY,
+    "env=multiroom_n1",
+    "total_frames=384",
+    "eval.every_frames=128",
+    "eval.episodes=6",
+    "checkpoint.every_updates=1",
+    "normalize_advantage=true",
+)
+SEEDS = (0, 1, 2)
+
+
+def cfg_for(tmp_path, tag: str, seed: int, *extra: str):
+    return compose([*SMALL, f"seed={seed}", f"run_dir={tmp_path / tag / str(seed)}", *extra])
+
+
+def metrics(tmp_path, tag: str, seed: int) -> pd.DataFrame:
+    return pd.read_csv(tmp_path / tag / str(seed) / "metrics.csv")
+
+
+def assert_same_run(solo: pd.DataFrame, pop: pd.DataFrame) -> None:
+    """Episodes, evaluations: identical; losses and norms: equal to float rounding."""
+    assert list(solo["update"]) == list(pop["update"])
+    exact = [c for c in solo if c.startswith(("train/", "eval/")) or c in ("update", "frames")]
+    pd.testing.assert_frame_equal(solo[exact], pop[exact])
+    for column in ("ppo/loss_objective", "ppo/loss_critic", "ppo/entropy", "ppo/grad_norm"):
+        np.testing.assert_allclose(pop[column], solo[column], rtol=1e-4, atol=1e-7)
+
+
+def test_population_runs_are_their_solo_runs(tmp_path):
+    solo = [Trainer(cfg_for(tmp_path, "solo", s)).train() for s in SEEDS]
+    pop = PopulationTrainer([cfg_for(tmp_path, "pop", s) for s in SEEDS]).train()
+    for seed, a, b in zip(SEEDS, solo, pop, strict=True):
+        assert_same_run(metrics(tmp_path, "solo", seed), metrics(tmp_path, "pop", seed))
+        assert b["population"] == len(SEEDS) and b["seed"] == seed
+        assert set(b) - set(a) == {"population"}
+        for key in ("final_success", "frames", "updates", "frames_to_threshold"):
+            assert a[key] == b[key], key
+        # the checkpoint is a solo checkpoint: same weights and Adam moments to rounding,
+        # and each run's own torch stream, advanced by exactly its solo run's draws
+        ca, cb = (
+            load_checkpoint(tmp_path / t / str(seed) / "checkpoint.pt") for t in ("solo", "pop")
+        )
+        for key, value in ca["model"].items():
+            torch.testing.assert_close(cb["model"][key], value, rtol=1e-4, atol=1e-6)
+        moments = [s["exp_avg_sq"] for s in cb["optimizer"]["state"].values()]
+        assert len(moments) == len(ca["optimizer"]["state"])
+        assert torch.equal(cb["rng"]["torch"], ca["rng"]["torch"])
+    # the runs really differ (a population of copies would pass the rest)
+    assert (
+        len({json.dumps(metrics(tmp_path, "pop", s)["ppo/loss_objective"].tolist()) for s in SEEDS})
+        == 3
+    )
+
+
+def test_a_population_run_resumes_alone_and_a_solo_run_in_a_population(tmp_path, monkeypatch):
+    """Interrupt after update 2, resume the other way: the run is the one resumed solo."""
+    original = Trainer.end_iteration
+
+    def interrupt(self, session, row, *times):
+        original(self, session, row, *times)
+        if self.ctx.updates == 2 and self.cfg.seed == SEEDS[-1]:
+            raise KeyboardInterrupt
+
+    def interrupted(fn):
+        monkeypatch.setattr(Trainer, "end_iteration", interrupt)
+        with pytest.raises(KeyboardInterrupt):
+            fn()
+        monkeypatch.setattr(Trainer, "end_iteration", original)
+
+    # reference: each run interrupted and resumed solo
+    for seed in SEEDS:
+        if seed == SEEDS[-1]:
+            interrupted(lambda seed=seed: Trainer(cfg_for(tmp_path, "ref", seed)).train())
+        else:  # the interrupt fires only for the last seed: stop the others by hand
+            Trainer(cfg_for(tmp_path, "ref", seed, "total_frames=256")).train()
+    # population interrupted, then resumed solo (and the other way round)
+    interrupted(lambda: PopulationTrainer([cfg_for(tmp_path, "pop", s) for s in SEEDS]).train())
+    last = SEEDS[-1]
+    assert load_checkpoint(tmp_path / "pop" / str(last) / "checkpoint.pt")["updates"] == 2
+    resumed = Trainer(cfg_for(tmp_path, "pop", last)).train()
+    assert resumed["resumed"] is True
+    ref = Trainer(cfg_for(tmp_path, "ref", last)).train()
+    assert resumed["final_success"] == ref["final_success"]
+    assert_same_run(metrics(tmp_path, "ref", last), metrics(tmp_path, "pop", last))
+
+    for seed in SEEDS[:-1]:  # solo runs stopped at 256 frames, resumed as a population
+        Trainer(cfg_for(tmp_path, "solo", seed, "total_frames=256")).train()
+    for seed in SEEDS[:-1]:  # (budgets are resume-neutral: a rerun extends the run)
+        (tmp_path / "solo" / str(seed) / "summary.json").unlink()
+    both = PopulationTrainer([cfg_for(tmp_path, "solo", s) for s in SEEDS[:-1]]).train()
+    assert all(s["resumed"] for s in both)
+    for seed in SEEDS[:-1]:
+        (tmp_path / "ref" / str(seed) / "summary.json").unlink()
+        Trainer(cfg_for(tmp_path, "ref", seed)).train()
+        assert_same_run(metrics(tmp_path, "ref", seed), metrics(tmp_path, "solo", seed))
+
+
+def test_stacked_networks_are_the_runs_networks_values_and_gradients():
+    torch.manual_seed(0)
+    encoders = [ConvEncoder((7, 7, 3)) for _ in range(3)]
+    heads = [mlp_head(encoders[0].out_dim, 7) for _ in range(3)]
+    stacked_encoder, stacked_head = StackedEncoder(encoders), StackedMLP(heads)
+    obs = torch.randint(0, 11, (3, 5, 7, 7, 3), dtype=torch.uint8)
+    out = stacked_head(stacked_encoder(obs))
+    out.square().sum().backward()
+    for k in range(3):
+        own = heads[k](encoders[k](obs[k]))
+        own.square().sum().backward()
+        torch.testing.assert_close(out[k], own, rtol=1e-5, atol=1e-6)
+        for stacked, module in ((stacked_encoder, encoders[k]), (stacked_head, heads[k])):
+            for name, param in zip(stacked.names, stacked.stacked, strict=True):
+                torch.testing.assert_close(
+                    param.grad[k], module.get_parameter(name).grad, rtol=1e-4, atol=1e-6
+                )
+    target = mlp_head(encoders[0].out_dim, 7)
+    stacked_head.copy_into(2, target)
+    torch.testing.assert_close(target(encoders[2](obs[2])), heads[2](encoders[2](obs[2])))
+    with pytest.raises(ValueError, match="cannot stack a LayerNorm layer"):
+        StackedMLP([nn.Sequential(nn.LayerNorm(3))])
+    with pytest.raises(ValueError, match="buffers"):
+        StackedMLP([nn.Sequential(nn.BatchNorm1d(3))])
+
+
+def test_per_run_gradient_clipping_is_torchs_on_each_run():
+    torch.manual_seed(1)
+    params = [nn.Parameter(torch.zeros(3, 4, 5)), nn.Parameter(torch.zeros(3, 2))]
+    grads = [
+        torch.randn_like(p) * torch.tensor([0.01, 1.0, 10.0]).view(-1, *[1] * (p.dim() - 1))
+        for p in params
+    ]
+    for p, g in zip(params, grads, strict=True):
+        p.grad = g.clone()
+    norms = clip_grad_norm_per_run(params, 0.5)
+    for k in range(3):
+        own = [nn.Parameter(torch.zeros_like(p[k])) for p in params]
+        for o, g in zip(own, grads, strict=True):
+            o.grad = g[k].clone()
+        torch.testing.assert_close(norms[k], torch.nn.utils.clip_grad_norm_(own, 0.5))
+        for o, p in zip(own, params, strict=True):
+            torch.testing.assert_close(p.grad[k], o.grad)
+    assert norms[0] < 0.5 < norms[1]  # one run left alone, the others clipped
+
+
+def test_population_refuses_runs_that_cannot_share_ops(tmp_path):
+    with pytest.raises(ConfigError, match="method=infodist_control adds hooks"):
+        PopulationTrainer(
+            [
+                cfg_for(tmp_path, "a", s, "method=infodist_control", "method.demo_count=2")
+                for s in (0, 1)
+            ]
+        )
+    with pytest.raises(ConfigError, match="share total_frames"):
+        PopulationTrainer(
+            [cfg_for(tmp_path, "b", 0), cfg_for(tmp_path, "b", 1, "total_frames=512")]
+        )
+    assert not_poolable(cfg_for(tmp_path, "c", 0)) is None
+    assert "hooks" in not_poolable(cfg_for(tmp_path, "c", 0, "method=explore"))
+    assert "own loss" in not_poolable(cfg_for(tmp_path, "c", 0, "method=capacity"))
+
+
+def test_launcher_groups_consecutive_compatible_runs(tmp_path):
+    def planned(i, *extra):
+        return Planned(i, cfg_for(tmp_path, "g", i, *extra), None)
+
+    runs = [
+        planned(0),
+        planned(1),
+        planned(2),
+        planned(3, "total_frames=512"),  # another budget: a new group
+        planned(4, "method=explore"),  # not poolable: alone
+        planned(5),
+        planned(6),
+    ]
+    groups = group_runs(runs, size=2)
+    assert [[r.index for r in g] for g in groups] == [[0, 1], [2], [3], [4], [5, 6]]
+    Trainer(runs[5].cfg).train()  # finished runs are left out
+    assert [[r.index for r in g] for g in group_runs(runs, size=8)] == [[0, 1, 2], [3], [4], [6]]
+
+
+def test_population_launcher_sweep_equals_the_basic_launchers(tmp_path):
+    common = [
+        "-m",
+        "method=sparse,random",
+        "env=multiroom_n1",
+        "seed=0,1",
+        *TINY,
+        "curriculum.source_frames=256",
+        "curriculum.source_seeds=1",
+        "curriculum.source_analysis=false",
+        "curriculum.transfer_frames=256",
+        "curriculum.eval_every=128",
+        "curriculum.eval_episodes=4",
+        f"cache_dir={tmp_path / 'cache'}",
+        "hydra.sweep.subdir=${method.name}/seed${seed}",
+    ]
+    out = {}
+    for launcher in ("basic", "population"):
+        sweep = tmp_path / launcher
+        extra = (
+            ["hydra/launcher=population", "hydra.launcher.n_jobs=1"]
+            if launcher == "population"
+            else []
+        )
+        result = run_module("infodist.train", *common, *extra, f"hydra.sweep.dir={sweep}", cwd=ROOT)
+        assert result.returncode == 0, result.stderr[-2000:]
+        assert result.stdout.count("summary: ") == 4
+        out[launcher] = {
+            p.relative_to(sweep).parent: pd.read_csv(p) for p in sorted(sweep.rglob("metrics.csv"))
+        }
+    assert "1 groups (sizes [4])" in result.stdout + result.stderr
+    assert out["basic"].keys() == out["population"].keys() and len(out["basic"]) == 4
+    for run, solo in out["basic"].items():
+        assert_same_run(solo, out["population"][run])
+
+
+def test_population_module_documents_what_it_does_not_log():
+    assert "clip fraction" in population.__doc__
