@@ -168,6 +168,47 @@ def measure_peer(env: str, num_envs: int, num_steps: int, frames: int, warmup: i
     return done_frames / (time.perf_counter() - start)
 
 
+def measure_population(
+    env: str, num_envs: int, size: int, frames: int, warmup: int, extra: list[str]
+) -> float:
+    """``size`` default runs (seeds 0..size-1) as one stacked population (what
+    ``hydra/launcher=population`` runs per worker): the frames/s of all of them together."""
+    import csv
+    import tempfile
+
+    from infodist.config import compose
+    from infodist.loop.population import PopulationTrainer
+
+    with tempfile.TemporaryDirectory() as root:
+        cfgs = [
+            compose(
+                [
+                    f"env={env}",
+                    f"num_envs={num_envs}",
+                    f"seed={seed}",
+                    f"total_frames={frames + warmup}",
+                    "eval.every_frames=0",
+                    "eval.episodes=1",
+                    "progress=false",
+                    "raw_fps_frames=0",
+                    f"run_dir={root}/seed{seed}",
+                    f"cache_dir={root}/cache",
+                    *extra,
+                ]
+            )
+            for seed in range(size)
+        ]
+        PopulationTrainer(cfgs).train()
+        with open(Path(root) / "seed0" / "metrics.csv", newline="") as handle:
+            rows = [r for r in csv.DictReader(handle)]
+    first = next(r for r in rows if int(r["frames"]) >= warmup)
+    last = rows[-1]
+    per_run = (int(last["frames"]) - int(first["frames"])) / (
+        float(last["time/wall"]) - float(first["time/wall"])
+    )
+    return size * per_run
+
+
 def run_child(spec: dict[str, Any]) -> None:
     """Entry point of one measurement subprocess: prints one JSON line."""
     memory = PeakMemory()
@@ -178,6 +219,8 @@ def run_child(spec: dict[str, Any]) -> None:
         rate = measure_ours(**spec)
     elif kind == "peer":
         rate = measure_peer(**spec)
+    elif kind == "population":
+        rate = measure_population(**spec)
     else:
         raise SystemExit(f"unknown measurement kind {kind!r}")
     print(json.dumps({"fps": rate, "peak_mb": memory.stop()}))
@@ -205,13 +248,38 @@ METHOD_EXTRAS = {
 }
 
 
+def measure_concurrent(spec: dict[str, Any], copies: int) -> dict[str, float]:
+    """``copies`` identical measurements started together, one per core (how a local sweep
+    runs its jobs): the sum of their rates and of their peak memories."""
+    env = dict(os.environ, RL_WARNINGS="False", WANDB_MODE="disabled")
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", "scripts.bench", "--child", json.dumps(spec)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
+        for _ in range(copies)
+    ]
+    results = []
+    for proc in procs:
+        out, err = proc.communicate()
+        if proc.returncode != 0:
+            raise RuntimeError(f"measurement {spec} failed:\n{err[-3000:]}")
+        results.append(json.loads(out.strip().splitlines()[-1]))
+    return {key: sum(r[key] for r in results) for key in ("fps", "peak_mb")}
+
+
 def measure_all(specs: dict[str, dict[str, Any]], repeats: int) -> dict[str, dict[str, Any]]:
     """Every spec ``repeats`` times, round-robin (so slow spells of a shared machine spread
     over all rows); per row the median rate, its min and max, and the peak memory."""
     runs: dict[str, list[dict[str, float]]] = {name: [] for name in specs}
     for _ in range(repeats):
         for name, spec in specs.items():
-            runs[name].append(measure(dict(spec)))
+            spec = dict(spec)
+            copies = spec.pop("copies", 1)
+            runs[name].append(measure(spec) if copies == 1 else measure_concurrent(spec, copies))
     out = {}
     for name, results in runs.items():
         rates = sorted(r["fps"] for r in results)
@@ -240,6 +308,12 @@ SCALING = (
 )
 
 
+SWEEP_RAW = "sweep: plain-minigrid random actions (minigrid's gen_obs), 1 process per core"
+SWEEP_RAW_FAST = "sweep: random actions, our observation encoder, 1 process per core"
+SWEEP_SOLO = "sweep: `method=sparse` jobs, 1 per core (hydra/launcher=local)"
+SWEEP_POPULATION = "sweep: stacked populations, 1 per core (hydra/launcher=population)"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="multiroom_n2")
@@ -251,6 +325,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--methods", default="sparse,infodist")
     parser.add_argument("--no-peer", action="store_true", help="skip torch-ac")
     parser.add_argument("--no-scaling", action="store_true", help="skip the scaling table")
+    parser.add_argument("--no-sweep", action="store_true", help="skip the all-cores sweep rows")
+    parser.add_argument("--population", type=int, default=8, help="runs per stacked population")
+    parser.add_argument("--cores", type=int, default=os.cpu_count() or 1, help="sweep jobs")
     parser.add_argument("--out", type=Path, default=None, help="also write the table here")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -295,6 +372,20 @@ def main(argv: list[str] | None = None) -> int:
             key = f"{envs}/{workers}/{pipeline}"
             specs[f"scaling raw {key}"] = {**raw(envs, workers, pipeline), **base}
             specs[f"scaling ours {key}"] = ours("sparse", envs, workers, pipeline)
+    cores = args.cores
+    if not args.no_sweep:
+        specs[SWEEP_RAW] = {**raw(n), "fast_obs": False, **base, "copies": cores}
+        specs[SWEEP_RAW_FAST] = {**raw(n), **base, "copies": cores}
+        specs[SWEEP_SOLO] = {**ours("sparse", n), "copies": cores}
+        specs[SWEEP_POPULATION] = {
+            "kind": "population",
+            "env": args.env,
+            "num_envs": n,
+            "size": args.population,
+            "extra": [f"num_steps={args.num_steps}"],
+            **base,
+            "copies": cores,
+        }
     results = measure_all(specs, args.repeats)
 
     command = " ".join(argv if argv is not None else sys.argv[1:])
@@ -313,7 +404,7 @@ def main(argv: list[str] | None = None) -> int:
     raw_row = results["raw: random actions, 1 process"]
     peer_row = results.get("peer: torch-ac PPOAlgo (+ its ParallelEnv)")
     for name, row in results.items():
-        if name.startswith("scaling"):
+        if name.startswith(("scaling", "sweep")):
             continue
         is_ours = name.startswith("ours")
         ratio_raw = f"{row['fps'] / raw_row['fps']:.2f}" if is_ours else ""
@@ -326,6 +417,23 @@ def main(argv: list[str] | None = None) -> int:
     if "sparse" in methods and "infodist" in methods:
         share = results["ours: `method=infodist`"]["fps"] / results["ours: `method=sparse`"]["fps"]
         lines += ["", f"`method=infodist` runs at {share:.2f} of `method=sparse`."]
+
+    if not args.no_sweep:
+        plain = results[SWEEP_RAW]["fps"]
+        lines += [
+            "",
+            f"Sweep aggregate on {cores} cores ({cores} processes started together, frames/s"
+            f" summed; population: {args.population} default runs stacked per process):",
+            "",
+            "| row | frames/s (median) | min-max | / plain-minigrid raw | peak memory (MB, RSS) |",
+            "|---|---:|---:|---:|---:|",
+        ]
+        for name in (SWEEP_RAW, SWEEP_RAW_FAST, SWEEP_SOLO, SWEEP_POPULATION):
+            row = results[name]
+            lines.append(
+                f"| {name} | {row['fps']:,.0f} | {spread(row)} | {row['fps'] / plain:.2f} "
+                f"| {row['peak_mb']:,.0f} |"
+            )
 
     if not args.no_scaling:
         lines += [
