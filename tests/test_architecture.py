@@ -101,12 +101,20 @@ def test_the_import_graph_has_no_cycle():
 
 
 def test_only_infodist_is_installed_and_the_top_level_folders_are_its_own():
-    """``pip install`` puts nothing top-level but ``infodist`` into site-packages; the design
-    card's ``transforms/`` and ``losses/`` are the installed ``infodist.transforms`` and
-    ``infodist.losses``, not packages of their own."""
+    """``pip install`` puts nothing top-level but ``infodist`` and Hydra's plugin namespace
+    (one module naming the population launcher, which Hydra loads only from there) into
+    site-packages; the design card's ``transforms/`` and ``losses/`` are the installed
+    ``infodist.transforms`` and ``infodist.losses``, not packages of their own."""
     import tomllib
 
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())
-    assert project["tool"]["setuptools"]["packages"]["find"]["include"] == ["infodist*"]
+    found = project["tool"]["setuptools"]["packages"]["find"]["include"]
+    assert found == ["infodist*", "hydra_plugins*"]
+    shim = sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / "hydra_plugins").rglob("*.py"))
+    assert shim == ["hydra_plugins/infodist_population/__init__.py"]
+    from hydra_plugins.infodist_population import PopulationLauncher
+    from infodist.launcher import PopulationLauncher as Implementation
+
+    assert PopulationLauncher.__bases__ == (Implementation,)
     for name in ("transforms", "losses"):
         assert (ROOT / name).resolve() == (ROOT / "infodist" / name).resolve()
