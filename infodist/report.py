@@ -23,6 +23,7 @@ the curriculum's ``sources.json`` lists (they live in the shared stage cache).
 * ``improvement.csv`` (and a table in ``results.md``): the probability that InfODist beats
   each baseline (rliable's P(X > Y)) on AUC, frames to greedy 0.9 and final success, with
   stratified-bootstrap CIs;
+* in ``results.md``, the transferred policies' entropy at the first target update;
 * ``verdicts.csv`` (and a section in ``results.md``): each of the paper's claims decided by
   the fixed rule of ``infodist.runs.verdicts`` (reproduced / not reproduced / undecided),
   with every comparison's P(X > Y), CI and permutation p-value behind it.
@@ -62,6 +63,7 @@ from infodist.runs.tables import (
     improvement_table,
     results_table,
     source_stage_table,
+    start_entropy_table,
     transfer_scores,
 )
 from infodist.runs.verdicts import source_scores, verdict_table
@@ -137,6 +139,7 @@ def make_report(
         seed,
         improvement,
         verdicts,
+        start_entropy_table(transfer),
     )
     written.append("results.md")
     remove_stale(out, written)

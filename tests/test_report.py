@@ -343,3 +343,21 @@ def test_mean_ci_band_brackets_the_mean_within_the_seeds_range():
     # identical seeds: no spread, the band is the line
     same = mean_ci([(x, np.full(3, 0.5))] * 4, n_resamples=50)
     np.testing.assert_array_equal(same[2], same[3])
+
+
+def test_start_entropy_is_the_first_updates_entropy_per_method_and_target():
+    def run(method, env, seed, entropies):
+        metrics = pd.DataFrame({"frames": [0.0, 2048.0, 4096.0], "ppo/entropy": entropies})
+        summary = {"method": method, "env": env, "seed": seed, "stage": "transfer"}
+        return read.Run(path=Path("."), summary=summary, metrics=metrics)
+
+    table = tables.start_entropy_table(
+        [
+            run("sparse", "multiroom_key", 0, [np.nan, 1.0, 0.5]),  # eval-only row first
+            run("sparse", "multiroom_key", 1, [np.nan, 1.4, 0.2]),
+            run("infodist", "multiroom_key", 0, [np.nan, 1.8, 1.0]),
+        ]
+    )
+    assert list(table["method"]) == ["infodist", "sparse"]  # the report's method order
+    row = table.set_index("method").loc["sparse"]
+    assert (row["mean"], row["min"], row["max"], row["count"]) == (pytest.approx(1.2), 1.0, 1.4, 2)

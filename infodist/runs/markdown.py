@@ -103,6 +103,7 @@ def write_markdown(
     seed: int,
     improvement: pd.DataFrame | None = None,
     verdicts: pd.DataFrame | None = None,
+    entropy: pd.DataFrame | None = None,
 ) -> None:
     lines = ["# infodist report", "", f"Runs under `{portable_path(root)}`.", ""]
     lines += source_markdown(stages)
@@ -125,6 +126,8 @@ def write_markdown(
         ]
     if improvement is not None and len(improvement):
         lines += improvement_markdown(improvement)
+    if entropy is not None and len(entropy):
+        lines += entropy_markdown(entropy)
     if verdicts is not None and len(verdicts):
         lines += verdicts_markdown(verdicts)
     path.write_text("\n".join(lines))
@@ -198,3 +201,22 @@ def verdicts_markdown(verdicts: pd.DataFrame) -> list[str]:
         "",
     ]
     return lines
+
+
+def entropy_markdown(entropy: pd.DataFrame) -> list[str]:
+    """Methods x targets: the transferred policy's entropy at the first target update."""
+    targets = list(dict.fromkeys(entropy["target"]))
+    rows = []
+    for method, group in entropy.groupby("method", sort=False):
+        cells = {
+            r.target: f"{r.mean:.2f} [{r.min:.2f}, {r.max:.2f}] ({r.count})"
+            for r in group.itertuples()
+        }
+        rows.append([method, *(cells.get(t, "") for t in targets)])
+    return [
+        "## Policy entropy at transfer start: mean [min, max] (seeds)",
+        "",
+        *markdown_table(["method", *targets], rows),
+        "`ppo/entropy` of each transfer run's first PPO update (uniform over 7 actions: 1.95).",
+        "",
+    ]

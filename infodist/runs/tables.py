@@ -260,3 +260,32 @@ def improvement_table(
                 }
             )
     return pd.DataFrame(rows, columns=IMPROVEMENT_COLUMNS)
+
+
+#: The policy entropy a transfer run logged at its first PPO update (``ppo/entropy``): how
+#: deterministic the transferred policy is on the target before the target shaped it.
+ENTROPY_KEY = "ppo/entropy"
+
+
+def start_entropy_table(transfer: Iterable[Run]) -> pd.DataFrame:
+    """Per (method, target): mean, min and max over seeds of the first update's entropy."""
+    rows = []
+    for run in transfer:
+        _, entropy = curve(run.metrics, ENTROPY_KEY)
+        if entropy.size:
+            rows.append({"method": run.method, "target": run.env, "entropy": float(entropy[0])})
+    frame = pd.DataFrame(rows, columns=["method", "target", "entropy"])
+    table = (
+        frame.groupby(["method", "target"])["entropy"]
+        .agg(["mean", "min", "max", "count"])
+        .reset_index()
+    )
+    methods = ordered(table["method"], METHOD_ORDER)
+    targets = ordered(table["target"], TARGET_ORDER)
+    table["method"] = pd.Categorical(table["method"], methods, ordered=True)
+    table["target"] = pd.Categorical(table["target"], targets, ordered=True)
+    return (
+        table.sort_values(["method", "target"])
+        .reset_index(drop=True)
+        .astype({"method": str, "target": str})
+    )
