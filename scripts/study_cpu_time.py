@@ -4,7 +4,10 @@
 
 Counts each source run (found through the jobs' ``sources.json``) once, the teachers and
 experts trained while the study ran (by file time: a shared cache may hold older ones), and
-every transfer job; ``wall_time_s + setup_time_s`` per stage (evaluations included).
+every transfer job; ``wall_time_s + setup_time_s`` per stage (evaluations included). The K
+runs of a stacked population (``hydra/launcher=population``: ``population`` in the summary)
+shared one core for their wall time, so each counts ``wall_time_s / K``. Transfers are also
+split by how they ran, with their frames per CPU-second: the launchers side by side.
 """
 
 from __future__ import annotations
@@ -19,7 +22,21 @@ TEACHER_WINDOW_S = 900
 
 def stage_seconds(summary_path: Path) -> float:
     summary = json.loads(summary_path.read_text())
-    return float(summary.get("wall_time_s", 0.0)) + float(summary.get("setup_time_s") or 0.0)
+    shared = int(summary.get("population") or 1)
+    wall = float(summary.get("wall_time_s", 0.0)) / shared
+    return wall + float(summary.get("setup_time_s") or 0.0)
+
+
+def transfer_modes(jobs: list[Path]) -> dict[str, tuple[int, float, float]]:
+    """Per way of running ("alone", "population of K"): runs, CPU-seconds, frames."""
+    modes: dict[str, list[float]] = {}
+    for path in jobs:
+        summary = json.loads(path.read_text())
+        size = summary.get("population")
+        mode = f"population of {size}" if size else "alone"
+        runs, seconds, frames = modes.get(mode, [0, 0.0, 0.0])
+        modes[mode] = [runs + 1, seconds + stage_seconds(path), frames + summary["frames"]]
+    return {mode: (int(r), s, f) for mode, (r, s, f) in sorted(modes.items())}
 
 
 def main(study: Path) -> None:
@@ -44,6 +61,9 @@ def main(study: Path) -> None:
     print(f"source stages: {len(sources)} runs, {source_s / 3600:.2f} CPU-hours")
     print(f"teachers/experts in the cache: {len(teachers)} runs, {teacher_s / 3600:.2f} CPU-hours")
     print(f"transfer jobs: {len(jobs)} runs, {transfer_s / 3600:.2f} CPU-hours")
+    for mode, (runs, seconds, frames) in transfer_modes(jobs).items():
+        rate = frames / seconds if seconds else float("nan")
+        print(f"  {mode}: {runs} runs, {seconds / 3600:.2f} CPU-hours, {rate:,.0f} frames/CPU-s")
     print(f"total: {total / 3600:.2f} CPU-hours")
 
 

@@ -63,7 +63,8 @@ def test_population_runs_are_their_solo_runs(tmp_path):
     pop = PopulationTrainer([cfg_for(tmp_path, "pop", s) for s in SEEDS]).train()
     for seed, a, b in zip(SEEDS, solo, pop, strict=True):
         assert_same_run(metrics(tmp_path, "solo", seed), metrics(tmp_path, "pop", seed))
-        assert b["population"] == len(SEEDS) and b["seed"] == seed
+        written = json.loads((tmp_path / "pop" / str(seed) / "summary.json").read_text())
+        assert written == b and b["population"] == len(SEEDS) and b["seed"] == seed
         assert set(b) - set(a) == {"population"}
         for key in ("final_success", "frames", "updates", "frames_to_threshold"):
             assert a[key] == b[key], key

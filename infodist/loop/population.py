@@ -263,7 +263,8 @@ class PopulationTrainer:
         for cfg, extra in zip(cfgs, extras, strict=True):
             # A Trainer seeds (or, resuming, restores) the global RNGs as it is built: that
             # state, taken before the next run is built, is this run's stream.
-            self.trainers.append(Trainer(cfg, summary_extra=extra))
+            labels = {**(extra or {}), "population": len(cfgs)}
+            self.trainers.append(Trainer(cfg, summary_extra=labels))
             self.streams.append(RunStreams())
         check_population(self.trainers)
         first = self.trainers[0]
@@ -438,7 +439,7 @@ class PopulationTrainer:
             summaries = []
             for trainer, streams, session in zip(trainers, self.streams, sessions, strict=True):
                 with streams.active():
-                    summaries.append({**trainer.finish(session), "population": len(trainers)})
+                    summaries.append(trainer.finish(session))
             return summaries
         finally:
             for rollout in rollouts:
