@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 from hydra import compose, initialize_config_dir
@@ -66,6 +67,9 @@ def test_missing_launcher_plugin_names_the_extra(monkeypatch, capsys):
         check_launcher(["-m", "hydra/launcher=local", "seed=0,1"])
     assert exit_info.value.code == 2
     assert 'pip install -e ".[sweep]"' in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        check_launcher(["-m", "hydra/launcher=population"])
+    assert "reinstall infodist (pip install -e .)" in capsys.readouterr().err
     check_launcher(["seed=0"])  # no launcher asked for: nothing to check
 
 
@@ -87,3 +91,21 @@ def test_the_study_sweep_varies_seeds_slowest_over_every_method():
         "random",
     }
     assert set(cfg.curriculum.transfer_budgets) >= set(params.env.split(","))
+
+
+def test_study_cpu_time_charges_a_population_run_its_share_of_the_core(tmp_path):
+    from scripts import study_cpu_time
+
+    def summary(name: str, **fields) -> Path:
+        path = tmp_path / name / "summary.json"
+        path.parent.mkdir(parents=True)
+        path.write_text(
+            json.dumps({"wall_time_s": 700.0, "setup_time_s": 1.0, "frames": 7000, **fields})
+        )
+        return path
+
+    alone, pooled = summary("alone"), summary("pooled", population=7)
+    assert study_cpu_time.stage_seconds(alone) == 701.0
+    assert study_cpu_time.stage_seconds(pooled) == 101.0  # 700 s shared by 7 runs
+    modes = study_cpu_time.transfer_modes([alone, pooled])
+    assert modes == {"alone": (1, 701.0, 7000), "population of 7": (1, 101.0, 7000)}
