@@ -34,7 +34,8 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check infodist tests scripts
 
 ## Throughput benchmark: raw env rate vs our training loop vs torch-ac (docs/benchmarks.md);
-## ~15 min on 2 cores (every row 3 times). ARGS="--no-scaling --repeats 1" for a quick look.
+## ~30 min on 2 cores (every row 3 times, the sweep rows included). ARGS="--no-scaling --no-sweep
+## --repeats 1" for a quick look.
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e ".[bench]"
 	$(PY) -m scripts.bench $(ARGS)
