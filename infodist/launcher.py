@@ -37,6 +37,7 @@ from hydra.types import HydraContext, TaskFunction
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from infodist.errors import ConfigError, InfodistError
+from infodist.loop.checkpoint import load_checkpoint
 from infodist.loop.population import not_poolable
 from infodist.runs.files import CHECKPOINT_NAME, SUMMARY_NAME
 
@@ -74,9 +75,7 @@ def progress(cfg: DictConfig) -> int | None:
     checkpoint = run_dir / CHECKPOINT_NAME
     if not checkpoint.exists():
         return 0
-    import torch
-
-    state = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    state = load_checkpoint(checkpoint)
     if state.get("frames", 0) >= cfg.total_frames and (run_dir / SUMMARY_NAME).exists():
         return None
     return int(state.get("updates", 0))

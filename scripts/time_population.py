@@ -16,22 +16,16 @@ import time
 from collections import defaultdict
 from typing import Any
 
+from time_sections import timed  # scripts/ is on the path when run as a script
+
 from infodist.config import compose
 from infodist.envs.vector_env import MiniGridVecEnv
 from infodist.loop.population import PopulationTrainer
 
 
-def timed(owner: Any, name: str, totals: dict[str, float], key: str) -> None:
-    original = getattr(owner, name)
-
-    def wrapper(*args, **kwargs):
-        start = time.perf_counter()
-        try:
-            return original(*args, **kwargs)
-        finally:
-            totals[key] += time.perf_counter() - start
-
-    setattr(owner, name, wrapper)
+def timed_in_place(owner: Any, name: str, totals: dict[str, float], key: str) -> None:
+    """Time every call of ``owner.name`` into ``totals[key]`` (``time_sections.timed``)."""
+    setattr(owner, name, timed(totals, key, getattr(owner, name)))
 
 
 def main(size: int, frames: int, env: str) -> None:
@@ -52,11 +46,11 @@ def main(size: int, frames: int, env: str) -> None:
     population = PopulationTrainer(cfgs)
     totals: dict[str, float] = defaultdict(float)
     for name in ("rollout", "update", "_sync_runs"):
-        timed(population, name, totals, name.strip("_"))
-    timed(MiniGridVecEnv, "step_arrays", totals, "env step")
-    timed(MiniGridVecEnv, "reset_arrays", totals, "env reset")
-    timed(population.encoder, "forward", totals, "encoder forward (policy, GAE, loss)")
-    timed(population.loss_module, "forward", totals, "ClipPPOLoss forward")
+        timed_in_place(population, name, totals, name.strip("_"))
+    timed_in_place(MiniGridVecEnv, "step_arrays", totals, "env step")
+    timed_in_place(MiniGridVecEnv, "reset_arrays", totals, "env reset")
+    timed_in_place(population.encoder, "forward", totals, "encoder forward (policy, GAE, loss)")
+    timed_in_place(population.loss_module, "forward", totals, "ClipPPOLoss forward")
     start = time.perf_counter()
     population.train()
     total = time.perf_counter() - start

@@ -225,8 +225,6 @@ def check_population(trainers: Sequence[Trainer]) -> None:
     first = trainers[0]
     for trainer in trainers:
         cfg = trainer.cfg
-        if trainer.method.hooks or trainer.method.batch_transforms:
-            raise ConfigError(f"population training runs plain PPO only ({trainer.run_dir})")
         same = ("env", "num_envs", "num_steps", "total_frames", "eval", "checkpoint")
         differ = [k for k in same if cfg.get(k) != first.cfg.get(k)]
         differ += ["PPO hyper-parameters"] if trainer.ppo != first.ppo else []
@@ -283,9 +281,19 @@ class PopulationTrainer:
         )
         self.params = list(self.optimizer.param_groups[0]["params"])
         self.gae = make_gae(self.model, self.ppo)
-        self._load_optimizer_states()
         leaves = network_leaves(self.model)
         self.encoder, self.actor_head = leaves[0].module, leaves[1].module
+        # Per run, once: (stacked network, the run's own copy) and the run's parameters in
+        # the stacked optimizer's order, for the per-iteration sync.
+        self._networks = [
+            [
+                (leaf.module, own.module)
+                for leaf, own in zip(leaves, network_leaves(t.model), strict=True)
+            ]
+            for t in self.trainers
+        ]
+        self._own_params = [self._run_params(t) for t in self.trainers]
+        self._load_optimizer_states()
 
     # -- the runs' own state <-> the stacked state ------------------------------------------
     def _run_params(self, trainer: Trainer) -> list[torch.Tensor]:
@@ -298,11 +306,10 @@ class PopulationTrainer:
 
     def _load_optimizer_states(self) -> None:
         """Stack the runs' Adam moments (resumed runs) into the population's optimizer."""
-        per_run = [self._run_params(t) for t in self.trainers]
         for i, stacked in enumerate(self.params):
             states = [
                 t.optimizer.state.get(params[i])
-                for t, params in zip(self.trainers, per_run, strict=True)
+                for t, params in zip(self.trainers, self._own_params, strict=True)
             ]
             if all(s is None for s in states):
                 continue
@@ -319,11 +326,9 @@ class PopulationTrainer:
         """Write every run's slice of the parameters and Adam moments into its own model and
         optimizer, so its evaluation and checkpoint are exactly a solo run's."""
         for k, trainer in enumerate(self.trainers):
-            for leaf, own in zip(
-                network_leaves(self.model), network_leaves(trainer.model), strict=True
-            ):
-                leaf.module.copy_into(k, own.module)
-            for stacked, param in zip(self.params, self._run_params(trainer), strict=True):
+            for stacked_network, own in self._networks[k]:
+                stacked_network.copy_into(k, own)
+            for stacked, param in zip(self.params, self._own_params[k], strict=True):
                 state = self.optimizer.state.get(stacked)
                 if state:
                     trainer.optimizer.state[param] = {
