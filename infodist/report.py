@@ -63,7 +63,7 @@ from infodist.runs.tables import (
     improvement_table,
     results_table,
     source_stage_table,
-    start_entropy_table,
+    start_tables,
     transfer_scores,
 )
 from infodist.runs.verdicts import source_scores, verdict_table
@@ -139,7 +139,7 @@ def make_report(
         seed,
         improvement,
         verdicts,
-        start_entropy_table(transfer),
+        start_tables(transfer),
     )
     written.append("results.md")
     remove_stale(out, written)

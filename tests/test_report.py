@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -351,13 +352,26 @@ def test_start_entropy_is_the_first_updates_entropy_per_method_and_target():
         summary = {"method": method, "env": env, "seed": seed, "stage": "transfer"}
         return read.Run(path=Path("."), summary=summary, metrics=metrics)
 
-    table = tables.start_entropy_table(
+    table = tables.start_table(
         [
             run("sparse", "multiroom_key", 0, [np.nan, 1.0, 0.5]),  # eval-only row first
             run("sparse", "multiroom_key", 1, [np.nan, 1.4, 0.2]),
             run("infodist", "multiroom_key", 0, [np.nan, 1.8, 1.0]),
-        ]
+        ],
+        tables.ENTROPY_KEY,
     )
     assert list(table["method"]) == ["infodist", "sparse"]  # the report's method order
     row = table.set_index("method").loc["sparse"]
     assert (row["mean"], row["min"], row["max"], row["count"]) == (pytest.approx(1.2), 1.0, 1.4, 2)
+
+
+def test_early_training_success_averages_only_the_first_frames():
+    metrics = pd.DataFrame(
+        {"frames": [0.0, 20_000.0, 40_000.0, 60_000.0], "train/success": [np.nan, 0.1, 0.3, 0.9]}
+    )
+    run = read.Run(path=Path("."), summary={"method": "sparse", "env": "e"}, metrics=metrics)
+    assert tables.start_value(run, "train/success", until_frames=50_000) == pytest.approx(0.2)
+    assert tables.start_value(run, "train/success") == pytest.approx(0.1)
+    assert math.isnan(tables.start_value(run, "train/success", until_frames=10_000))
+    names = [name for name, _, _ in tables.START_METRICS]
+    assert names == ["entropy", "zero_shot_success", "early_train_success"]

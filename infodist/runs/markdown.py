@@ -103,7 +103,7 @@ def write_markdown(
     seed: int,
     improvement: pd.DataFrame | None = None,
     verdicts: pd.DataFrame | None = None,
-    entropy: pd.DataFrame | None = None,
+    start: dict[str, pd.DataFrame] | None = None,
 ) -> None:
     lines = ["# infodist report", "", f"Runs under `{portable_path(root)}`.", ""]
     lines += source_markdown(stages)
@@ -126,8 +126,9 @@ def write_markdown(
         ]
     if improvement is not None and len(improvement):
         lines += improvement_markdown(improvement)
-    if entropy is not None and len(entropy):
-        lines += entropy_markdown(entropy)
+    for name, frame in (start or {}).items():
+        if len(frame):
+            lines += start_markdown(name, frame)
     if verdicts is not None and len(verdicts):
         lines += verdicts_markdown(verdicts)
     path.write_text("\n".join(lines))
@@ -203,20 +204,38 @@ def verdicts_markdown(verdicts: pd.DataFrame) -> list[str]:
     return lines
 
 
-def entropy_markdown(entropy: pd.DataFrame) -> list[str]:
-    """Methods x targets: the transferred policy's entropy at the first target update."""
-    targets = list(dict.fromkeys(entropy["target"]))
+#: Title and footnote of each transfer-start table (infodist.runs.tables.START_METRICS).
+START_TEXT = {
+    "entropy": (
+        "Policy entropy at transfer start",
+        "`ppo/entropy` of each transfer run's first PPO update (uniform over 7 actions: 1.95).",
+    ),
+    "zero_shot_success": (
+        "Greedy success at transfer start (zero-shot)",
+        "`eval/success` of the evaluation before the first target update.",
+    ),
+    "early_train_success": (
+        "Training success over the first 50k target frames",
+        "mean `train/success` of the sampled policy's episodes, updates up to 50k frames.",
+    ),
+}
+
+
+def start_markdown(name: str, table: pd.DataFrame) -> list[str]:
+    """Methods x targets: one transfer-start quantity, mean [min, max] (seeds)."""
+    title, footnote = START_TEXT[name]
+    targets = list(dict.fromkeys(table["target"]))
     rows = []
-    for method, group in entropy.groupby("method", sort=False):
+    for method, group in table.groupby("method", sort=False):
         cells = {
             r.target: f"{r.mean:.2f} [{r.min:.2f}, {r.max:.2f}] ({r.count})"
             for r in group.itertuples()
         }
         rows.append([method, *(cells.get(t, "") for t in targets)])
     return [
-        "## Policy entropy at transfer start: mean [min, max] (seeds)",
+        f"## {title}: mean [min, max] (seeds)",
         "",
         *markdown_table(["method", *targets], rows),
-        "`ppo/entropy` of each transfer run's first PPO update (uniform over 7 actions: 1.95).",
+        footnote,
         "",
     ]

@@ -265,21 +265,43 @@ def improvement_table(
 #: The policy entropy a transfer run logged at its first PPO update (``ppo/entropy``): how
 #: deterministic the transferred policy is on the target before the target shaped it.
 ENTROPY_KEY = "ppo/entropy"
+TRAIN_SUCCESS = "train/success"
+#: Frames over which the transfer's early training success is averaged.
+EARLY_FRAMES = 50_000
 
 
-def start_entropy_table(transfer: Iterable[Run]) -> pd.DataFrame:
-    """Per (method, target): mean, min and max over seeds of the first update's entropy."""
+def start_value(run: Run, column: str, until_frames: float | None = None) -> float:
+    """``column``'s first logged value, or its mean over rows up to ``until_frames``."""
+    frames, values = curve(run.metrics, column)
+    if not values.size:
+        return math.nan
+    if until_frames is None:
+        return float(values[0])
+    return (
+        float(values[frames <= until_frames].mean()) if (frames <= until_frames).any() else math.nan
+    )
+
+
+#: The transfer-start panel: (column in the table, metric, frames averaged or None = first).
+START_METRICS = (
+    ("entropy", ENTROPY_KEY, None),
+    ("zero_shot_success", EVAL_SUCCESS, None),
+    ("early_train_success", TRAIN_SUCCESS, EARLY_FRAMES),
+)
+
+
+def start_table(
+    transfer: Iterable[Run], column: str, until_frames: float | None = None
+) -> pd.DataFrame:
+    """Per (method, target): mean, min and max over seeds of how a transfer run starts."""
     rows = []
     for run in transfer:
-        _, entropy = curve(run.metrics, ENTROPY_KEY)
-        if entropy.size:
-            rows.append({"method": run.method, "target": run.env, "entropy": float(entropy[0])})
-    frame = pd.DataFrame(rows, columns=["method", "target", "entropy"])
-    table = (
-        frame.groupby(["method", "target"])["entropy"]
-        .agg(["mean", "min", "max", "count"])
-        .reset_index()
-    )
+        value = start_value(run, column, until_frames)
+        if not math.isnan(value):
+            rows.append({"method": run.method, "target": run.env, "value": value})
+    frame = pd.DataFrame(rows, columns=["method", "target", "value"])
+    table = frame.groupby(["method", "target"])["value"].agg(["mean", "min", "max", "count"])
+    table = table.reset_index()
     methods = ordered(table["method"], METHOD_ORDER)
     targets = ordered(table["target"], TARGET_ORDER)
     table["method"] = pd.Categorical(table["method"], methods, ordered=True)
@@ -289,3 +311,8 @@ def start_entropy_table(transfer: Iterable[Run]) -> pd.DataFrame:
         .reset_index(drop=True)
         .astype({"method": str, "target": str})
     )
+
+
+def start_tables(transfer: Sequence[Run]) -> dict[str, pd.DataFrame]:
+    """The transfer-start panel: the cheap tests of why a source transfers worse."""
+    return {name: start_table(transfer, col, until) for name, col, until in START_METRICS}
