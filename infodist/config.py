@@ -87,6 +87,9 @@ class TrainConfig(PPOConfig):
     # when another job shares the cores, as in sweeps (docs/benchmarks.md)
     torch_threads: int = 1
     fast_rollout: bool = True  # numpy collection loop; False = TorchRL's Collector (same data)
+    # Collect the next batch in a worker process while PPO updates on this one, with the
+    # policy one update old: changes the algorithm, so off (infodist/loop/async_rollout.py)
+    async_collection: bool = False
     # auto: a tqdm bar on a terminal, plain lines (no \r) otherwise; bar | lines | off
     progress: str = "auto"
     raw_fps_frames: int = 16_384  # random-action frames timed first (summary: fps_over_raw)

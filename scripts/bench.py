@@ -242,6 +242,7 @@ def measure(spec: dict[str, Any], threads: int | None = None) -> dict[str, float
 # -- the table --------------------------------------------------------------------------------
 #: Bench-only overrides: InfODist's demonstrations come from the exact oracle, so the timed
 #: loop (proximity inference + online refits + PPO) needs no teacher to be trained first.
+ASYNC_ROW = "ours: `method=sparse async_collection=true`"
 METHOD_EXTRAS = {
     name: ["method.demonstrator=oracle", "method.quality_layouts=0"]
     for name in ("infodist", "infodist_full", "infodist_control")
@@ -326,6 +327,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-peer", action="store_true", help="skip torch-ac")
     parser.add_argument("--no-scaling", action="store_true", help="skip the scaling table")
     parser.add_argument("--no-sweep", action="store_true", help="skip the all-cores sweep rows")
+    parser.add_argument(
+        "--no-async", action="store_true", help="skip the async_collection=true row"
+    )
     parser.add_argument("--population", type=int, default=8, help="runs per stacked population")
     parser.add_argument("--cores", type=int, default=os.cpu_count() or 1, help="sweep jobs")
     parser.add_argument("--out", type=Path, default=None, help="also write the table here")
@@ -360,6 +364,9 @@ def main(argv: list[str] | None = None) -> int:
     }
     for method in args.methods.split(","):
         specs[f"ours: `method={method}`"] = ours(method, n)
+    if not args.no_async:
+        spec = ours("sparse", n)
+        specs[ASYNC_ROW] = {**spec, "extra": [*spec["extra"], "async_collection=true"]}
     if not args.no_peer:
         specs["peer: torch-ac PPOAlgo (+ its ParallelEnv)"] = {
             "kind": "peer",
@@ -417,6 +424,13 @@ def main(argv: list[str] | None = None) -> int:
     if "sparse" in methods and "infodist" in methods:
         share = results["ours: `method=infodist`"]["fps"] / results["ours: `method=sparse`"]["fps"]
         lines += ["", f"`method=infodist` runs at {share:.2f} of `method=sparse`."]
+    if ASYNC_ROW in results and "ours: `method=sparse`" in results:
+        lag = results[ASYNC_ROW]["fps"] / results["ours: `method=sparse`"]["fps"]
+        lines += [
+            "",
+            f"`async_collection=true` (opt-in: collects with the policy one update old, a second"
+            f" process) runs at {lag:.2f}x the default synchronous loop.",
+        ]
 
     if not args.no_sweep:
         plain = results[SWEEP_RAW]["fps"]

@@ -217,6 +217,8 @@ def not_poolable(cfg: Any) -> str | None:
         return f"method={cfg.method.name} has its own loss"
     if not cfg.fast_rollout or cfg.pipeline or cfg.num_workers > 1:
         return "it collects with env workers, a pipeline or TorchRL's Collector"
+    if cfg.get("async_collection"):
+        return "it collects asynchronously (async_collection=true)"
     return None
 
 

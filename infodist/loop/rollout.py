@@ -74,8 +74,10 @@ class FastRollout:
         n, steps = self.env.num_envs, self.steps
         return {k: np.empty((n, steps, *v.shape[1:]), v.dtype) for k, v in like.items()}
 
-    def batch(self, root, nxt, actions, log_probs) -> TensorDict:
-        n, steps = self.env.num_envs, self.steps
+    @staticmethod
+    def batch(root, nxt, actions, log_probs) -> TensorDict:
+        """One TensorDict over the ``[num_envs, steps]`` arrays of a collected batch."""
+        n, steps = actions.shape
         batch = {key: torch.from_numpy(value) for key, value in root.items()}
         for key in FLAG_KEYS:
             batch[key] = torch.zeros(n, steps, 1, dtype=torch.bool)
@@ -91,8 +93,12 @@ class FastRollout:
             logits = self.actor_head(self.encoder(torch.from_numpy(obs)))
             return sample_categorical(logits, race)
 
-    @torch.no_grad()
     def rollout(self) -> TensorDict:
+        return self.batch(*self.arrays())
+
+    @torch.no_grad()
+    def arrays(self) -> tuple[dict, dict, torch.Tensor, torch.Tensor]:
+        """One batch as (root arrays, next arrays, actions, log-probs), before wrapping."""
         n, steps = self.env.num_envs, self.steps
         root, nxt = self.buffers(self._current), {}
         actions = torch.empty(n, steps, dtype=torch.int64)
@@ -103,7 +109,7 @@ class FastRollout:
             actions[:, t] = action
             log_probs[:, t] = log_prob
             self.step_env(action, nxt, t)
-        return self.batch(root, nxt, actions, log_probs)
+        return root, nxt, actions, log_probs
 
     def record_root(self, root: dict[str, np.ndarray], t: int) -> None:
         """Store the current observations as step ``t``'s root."""

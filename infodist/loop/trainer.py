@@ -32,6 +32,7 @@ from infodist.envs.vector_env import (
     random_action_rate,
 )
 from infodist.errors import CheckpointError
+from infodist.loop.async_rollout import AsyncRollout, check_async
 from infodist.loop.checkpoint import (
     atomic_torch_save,
     load_checkpoint,
@@ -310,12 +311,31 @@ class Trainer:
         seq = np.random.SeedSequence([int(self.cfg.seed), self.ctx.updates])
         return int(seq.generate_state(1, dtype=np.uint32)[0])
 
-    def make_collector(self) -> Collector | FastRollout:
+    def _worker_seed(self) -> int:
+        """The async collection worker's action-sampling stream (its own, per sitting)."""
+        seq = np.random.SeedSequence([int(self.cfg.seed), self.ctx.updates, 1])
+        return int(seq.generate_state(1, dtype=np.uint32)[0])
+
+    def make_collector(self) -> Collector | FastRollout | AsyncRollout:
         """TorchRL's Collector, or the equivalent fast loop when no hook changes collection."""
         cfg = self.cfg
         frames_per_batch = cfg.num_envs * cfg.num_steps
         remaining = cfg.total_frames - self.ctx.frames
         total = -(-remaining // frames_per_batch) * frames_per_batch
+        hooks = self.method.hooks
+        full_grid = FULL_GRID_KEY in {k for h in hooks for k in h.env_observations()}
+        if cfg.async_collection:
+            check_async(cfg, hooks)
+            options = {
+                "env_name": cfg.env.name,
+                "num_envs": cfg.num_envs,
+                "full_obs": cfg.env.full_obs,
+                "seed": self._env_seed(),
+                "full_grid": full_grid,
+            }
+            return AsyncRollout(
+                options, self.model, self.obs_shape, frames_per_batch, total, self._worker_seed()
+            )
         env = MiniGridVecEnv(
             cfg.env.name,
             cfg.num_envs,
@@ -323,9 +343,9 @@ class Trainer:
             cfg.env.full_obs,
             seed=self._env_seed(),
             pipeline=cfg.pipeline,
-            full_grid=FULL_GRID_KEY in {k for h in self.method.hooks for k in h.env_observations()},
-            wrappers=[w for hook in self.method.hooks for w in hook.env_wrappers()],
-            info_keys=[k for hook in self.method.hooks for k in hook.env_info_keys()],
+            full_grid=full_grid,
+            wrappers=[w for hook in hooks for w in hook.env_wrappers()],
+            info_keys=[k for hook in hooks for k in hook.env_info_keys()],
         )
         env_transforms = [t for hook in self.method.hooks for t in hook.env_transforms()]
         policy = self.model.get_policy_operator()
