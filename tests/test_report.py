@@ -375,3 +375,21 @@ def test_early_training_success_averages_only_the_first_frames():
     assert math.isnan(tables.start_value(run, "train/success", until_frames=10_000))
     names = [name for name, _, _ in tables.START_METRICS]
     assert names == ["entropy", "zero_shot_success", "early_train_success"]
+
+
+def test_mixed_targets_get_a_hard_target_aggregate_too():
+    rows = [
+        {"method": m, "target": t, "seed": s, "final_success": v, "auc": v, "path": "."}
+        for m, base in (("infodist", 0.6), ("sparse", 0.4))
+        for t, easy in (("multiroom_n3", 0.3), ("multiroom_key", 0.0), ("multiroom_lava", 0.0))
+        for s, v in ((0, base + easy), (1, base + easy + 0.05))
+    ]
+    scores = pd.DataFrame(rows).assign(frames_to_threshold=math.inf)
+    table = tables.results_table(scores, n_resamples=50).set_index(["method", "target"])
+    hard = table.loc[("sparse", tables.HARD_AGGREGATE)]
+    assert (hard["n_targets"], hard["n_seeds"]) == (2, 4)
+    assert hard["auc_mean"] == pytest.approx(0.425)  # n3's easy 0.7 / 0.75 left out
+    assert table.loc[("sparse", tables.AGGREGATE_TARGET), "n_targets"] == 3
+    # only hard targets: no second aggregate
+    only_hard = tables.results_table(scores[scores["target"] != "multiroom_n3"], n_resamples=50)
+    assert tables.HARD_AGGREGATE not in set(only_hard["target"])

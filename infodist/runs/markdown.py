@@ -12,7 +12,7 @@ import pandas as pd
 from infodist.runs.scores import (
     CI_LEVEL,
 )
-from infodist.runs.tables import AGGREGATE_TARGET
+from infodist.runs.tables import AGGREGATE_TARGET, HARD_AGGREGATE, HARD_TARGETS
 
 
 def fmt(value: object, digits: int = 3) -> str:
@@ -43,7 +43,7 @@ def source_markdown(stages: pd.DataFrame) -> list[str]:
 
 def transfer_markdown(table: pd.DataFrame) -> list[str]:
     """Per-target tables (``mean [min, max]``, n seeds) and the per-method IQM table."""
-    per_target = table[table["target"] != AGGREGATE_TARGET]
+    per_target = table[~table["target"].isin([AGGREGATE_TARGET, HARD_AGGREGATE])]
     targets = list(dict.fromkeys(per_target["target"]))
     methods = list(dict.fromkeys(table["method"]))
     lines = []
@@ -67,20 +67,28 @@ def transfer_markdown(table: pd.DataFrame) -> list[str]:
             rows.append(cells)
         lines += markdown_table(["method", *targets], rows)
     level = int(round(100 * CI_LEVEL))
-    lines += [f"## Aggregate over targets: IQM [{level}% stratified-bootstrap CI]", ""]
-    agg = table[table["target"] == AGGREGATE_TARGET]
-    rows = [
-        [
-            r["method"],
-            r["n_targets"],
-            r["n_seeds"],
-            f"{fmt(r['final_success_iqm'])} [{fmt(r['final_success_iqm_ci_low'])}, "
-            f"{fmt(r['final_success_iqm_ci_high'])}]",
-            f"{fmt(r['auc_iqm'])} [{fmt(r['auc_iqm_ci_low'])}, {fmt(r['auc_iqm_ci_high'])}]",
+    titles = {
+        AGGREGATE_TARGET: "Aggregate over targets",
+        HARD_AGGREGATE: f"Aggregate over the hard targets ({', '.join(HARD_TARGETS)})",
+    }
+    for label, title in titles.items():
+        agg = table[table["target"] == label]
+        if agg.empty:
+            continue
+        lines += [f"## {title}: IQM [{level}% stratified-bootstrap CI]", ""]
+        rows = [
+            [
+                r["method"],
+                r["n_targets"],
+                r["n_seeds"],
+                f"{fmt(r['final_success_iqm'])} [{fmt(r['final_success_iqm_ci_low'])}, "
+                f"{fmt(r['final_success_iqm_ci_high'])}]",
+                f"{fmt(r['auc_iqm'])} [{fmt(r['auc_iqm_ci_low'])}, {fmt(r['auc_iqm_ci_high'])}]",
+            ]
+            for _, r in agg.iterrows()
         ]
-        for _, r in agg.iterrows()
-    ]
-    lines += markdown_table(["method", "targets", "scores", "final success IQM", "AUC IQM"], rows)
+        header = ["method", "targets", "scores", "final success IQM", "AUC IQM"]
+        lines += markdown_table(header, rows)
     return lines
 
 

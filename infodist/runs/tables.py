@@ -45,6 +45,9 @@ TARGET_ORDER = (
 )
 
 AGGREGATE_TARGET = "all"
+#: The targets where the paper's methods differ (infodist.runs.verdicts decides on them).
+HARD_TARGETS = ("multiroom_key", "multiroom_box", "multiroom_lava", "multiroom_n3_lava")
+HARD_AGGREGATE = "hard"
 CSV_COLUMNS = (
     "method",
     "target",
@@ -148,14 +151,17 @@ def per_target_rows(scores: pd.DataFrame) -> list[dict]:
 
 
 def aggregate_rows(
-    scores: pd.DataFrame, n_resamples: int = N_RESAMPLES, seed: int = BOOTSTRAP_SEED
+    scores: pd.DataFrame,
+    n_resamples: int = N_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+    label: str = AGGREGATE_TARGET,
 ) -> list[dict]:
     """Per method over all (target, seed) scores: IQM with a stratified-bootstrap CI."""
     rows = []
     for method, group in scores.groupby("method"):
         row = {
             "method": method,
-            "target": AGGREGATE_TARGET,
+            "target": label,
             "n_targets": group["target"].nunique(),
             "n_seeds": len(group),
         }
@@ -172,12 +178,17 @@ def aggregate_rows(
 def results_table(
     scores: pd.DataFrame, n_resamples: int = N_RESAMPLES, seed: int = BOOTSTRAP_SEED
 ) -> pd.DataFrame:
-    """Per-(method, target) rows then each method's aggregate row, in the fixed orders."""
-    table = pd.DataFrame(
-        per_target_rows(scores) + aggregate_rows(scores, n_resamples, seed), columns=CSV_COLUMNS
-    )
+    """Per-(method, target) rows then each method's aggregate row, in the fixed orders; when
+    the runs mix hard and easy targets, also an aggregate over the hard ones (``hard``)."""
+    rows = per_target_rows(scores) + aggregate_rows(scores, n_resamples, seed)
+    aggregates = [AGGREGATE_TARGET]
+    hard = scores[scores["target"].isin(HARD_TARGETS)]
+    if 0 < hard["target"].nunique() < scores["target"].nunique():
+        rows += aggregate_rows(hard, n_resamples, seed, HARD_AGGREGATE)
+        aggregates.append(HARD_AGGREGATE)
+    table = pd.DataFrame(rows, columns=CSV_COLUMNS)
     methods = ordered(table["method"], METHOD_ORDER)
-    targets = ordered(set(table["target"]) - {AGGREGATE_TARGET}, TARGET_ORDER) + [AGGREGATE_TARGET]
+    targets = ordered(set(table["target"]) - set(aggregates), TARGET_ORDER) + aggregates
     table["method"] = pd.Categorical(table["method"], methods, ordered=True)
     table["target"] = pd.Categorical(table["target"], targets, ordered=True)
     table = table.sort_values(["method", "target"]).reset_index(drop=True)

@@ -37,11 +37,9 @@ from infodist.runs.scores import (
     probability_of_improvement,
     probability_of_improvement_ci,
 )
-from infodist.runs.tables import curve
+from infodist.runs.tables import HARD_TARGETS, curve
 
 ALPHA = 0.05
-#: The targets where the study expects methods to differ (conf/sweep/study.yaml's 5 seeds).
-HARD_TARGETS = ("multiroom_key", "multiroom_box", "multiroom_lava", "multiroom_n3_lava")
 SOURCE_TASK = "M1"
 
 HOLDS, CONTRADICTED, UNDECIDED = "holds", "contradicted", "undecided"
