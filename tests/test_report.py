@@ -180,9 +180,11 @@ def test_report_files_and_numbers(multirun, tmp_path):
         ("infodist", "multiroom_n3"),
         ("infodist", "multiroom_key"),
         ("infodist", "all"),
+        ("infodist", "hard"),  # multiroom_key alone: the hard-target aggregate
         ("sparse", "multiroom_n3"),
         ("sparse", "multiroom_key"),
         ("sparse", "all"),
+        ("sparse", "hard"),
     ]
     row = table.set_index(["method", "target"])
     n3 = row.loc[("infodist", "multiroom_n3")]
