@@ -63,9 +63,8 @@ def main() -> None:
         groups.setdefault(("M1 " + run.env, mode), []).append(run)
     targets = {}
     for run in runs_under(args.ab / "transfer"):
-        if run.stage == "transfer":
-            groups.setdefault((run.env, "async"), []).append(run)
-            targets.setdefault(run.env, set()).add(run.seed)
+        groups.setdefault((run.env, "async"), []).append(run)
+        targets.setdefault(run.env, set()).add(run.seed)
     for env, seeds in targets.items():
         for seed in sorted(seeds):
             run = load_run(args.study / "sparse" / env / f"seed{seed}")
