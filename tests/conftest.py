@@ -16,6 +16,16 @@ from infodist.config import compose
 ROOT = Path(__file__).resolve().parent.parent
 
 #: Overrides that make any job tiny: a couple of PPO iterations, short evaluations.
+#: A 1-room task plain PPO learns in 12k frames (the tests assert greedy success >= 0.6).
+ONE_ROOM = (
+    "env=multiroom_n1",
+    "num_envs=8",
+    "num_steps=64",
+    "minibatch_size=128",
+    "epochs=4",
+    "total_frames=12288",
+    "eval.episodes=100",
+)
 TINY = (
     "num_envs=4",
     "num_steps=32",

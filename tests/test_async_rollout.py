@@ -13,6 +13,7 @@ from infodist.loop.async_rollout import AsyncRollout, load_policy_weights, polic
 from infodist.loop.models import make_actor_critic
 from infodist.loop.rollout import FastRollout
 from infodist.loop.trainer import Trainer
+from tests.conftest import ONE_ROOM
 
 ENV = {"env_name": "multiroom_n2", "num_envs": 4, "full_obs": False, "seed": 3, "full_grid": False}
 STEPS = 16
@@ -91,19 +92,9 @@ def rows(run_dir) -> list[dict]:
 
 def test_async_training_learns_a_one_room_task_and_is_deterministic(make_cfg, tmp_path):
     """Same seed, same numbers; and the lagged policy still learns the 1-room task."""
-    settings = (
-        "env=multiroom_n1",
-        "num_envs=8",
-        "num_steps=64",
-        "minibatch_size=128",
-        "epochs=4",
-        "total_frames=12288",
-        "eval.episodes=100",
-        "async_collection=true",
-    )
-    first = Trainer(make_cfg(*settings, run_dir=tmp_path / "a")).train()
+    first = Trainer(make_cfg(*ONE_ROOM, "async_collection=true", run_dir=tmp_path / "a")).train()
     assert first["final_success"] >= 0.6
-    short = (*settings[:-3], "total_frames=1536", "eval.episodes=20", "async_collection=true")
+    short = (*ONE_ROOM[:-2], "total_frames=1536", "eval.episodes=20", "async_collection=true")
     Trainer(make_cfg(*short, run_dir=tmp_path / "b")).train()
     Trainer(make_cfg(*short, run_dir=tmp_path / "c")).train()
     assert rows(tmp_path / "b") == rows(tmp_path / "c")

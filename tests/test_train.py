@@ -17,7 +17,7 @@ from infodist.errors import CheckpointError
 from infodist.loop.checkpoint import load_checkpoint
 from infodist.loop.trainer import Trainer
 from infodist.runs.files import CHECKPOINT_NAME
-from tests.conftest import ROOT, run_module
+from tests.conftest import ONE_ROOM, ROOT, run_module
 
 
 def read_metrics(run_dir):
@@ -27,15 +27,7 @@ def read_metrics(run_dir):
 
 def test_ppo_learns_one_room_task(make_cfg, tmp_path):
     """A 1-room task: a random policy rarely succeeds greedily; 12k PPO frames suffice."""
-    cfg = make_cfg(
-        "env=multiroom_n1",
-        "num_envs=8",
-        "num_steps=64",
-        "minibatch_size=128",
-        "epochs=4",
-        "total_frames=12288",
-        "eval.episodes=100",
-    )
+    cfg = make_cfg(*ONE_ROOM)
     untrained = Trainer(cfg).evaluate()
     summary = Trainer(cfg).train()
     assert summary["frames"] == 12288
