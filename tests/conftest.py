@@ -15,7 +15,6 @@ from infodist.config import compose
 
 ROOT = Path(__file__).resolve().parent.parent
 
-#: Overrides that make any job tiny: a couple of PPO iterations, short evaluations.
 #: A 1-room task plain PPO learns in 12k frames (the tests assert greedy success >= 0.6).
 ONE_ROOM = (
     "env=multiroom_n1",
@@ -26,6 +25,7 @@ ONE_ROOM = (
     "total_frames=12288",
     "eval.episodes=100",
 )
+#: Overrides that make any job tiny: a couple of PPO iterations, short evaluations.
 TINY = (
     "num_envs=4",
     "num_steps=32",
