@@ -288,9 +288,8 @@ def start_value(run: Run, column: str, until_frames: float | None = None) -> flo
         return math.nan
     if until_frames is None:
         return float(values[0])
-    return (
-        float(values[frames <= until_frames].mean()) if (frames <= until_frames).any() else math.nan
-    )
+    early = values[frames <= until_frames]
+    return float(early.mean()) if early.size else math.nan
 
 
 #: The transfer-start panel: (column in the table, metric, frames averaged or None = first).
