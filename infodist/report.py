@@ -23,7 +23,9 @@ the curriculum's ``sources.json`` lists (they live in the shared stage cache).
 * ``improvement.csv`` (and a table in ``results.md``): the probability that InfODist beats
   each baseline (rliable's P(X > Y)) on AUC, frames to greedy 0.9 and final success, with
   stratified-bootstrap CIs;
-* in ``results.md``, the transferred policies' entropy at the first target update;
+* in ``results.md``, an IQM aggregate over the hard targets when the runs also hold easy
+  ones, and how the transfers start: the policy's entropy at the first target update, its
+  zero-shot greedy success and its training success over the first 50k target frames;
 * ``verdicts.csv`` (and a section in ``results.md``): each of the paper's claims decided by
   the fixed rule of ``infodist.runs.verdicts`` (reproduced / not reproduced / undecided),
   with every comparison's P(X > Y), CI and permutation p-value behind it.

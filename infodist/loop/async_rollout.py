@@ -30,7 +30,7 @@ from tensordict import TensorDict
 
 from infodist.errors import ConfigError
 from infodist.loop.models import make_actor_critic, policy_networks
-from infodist.loop.rollout import FastRollout
+from infodist.loop.rollout import FastRollout, steps_envs_in_process
 
 #: Env options the worker rebuilds its ``MiniGridVecEnv`` from (all plain values).
 EnvOptions = dict[str, Any]
@@ -39,7 +39,7 @@ EnvOptions = dict[str, Any]
 def async_unsupported(cfg, hooks) -> str | None:
     """Why ``cfg`` cannot collect asynchronously, or None: the worker runs only the fast
     numpy loop on plain envs, so methods that act inside the env stay synchronous."""
-    if not cfg.fast_rollout or cfg.pipeline or cfg.num_workers > 1:
+    if not steps_envs_in_process(cfg):
         return "it needs fast_rollout=true, pipeline=false and num_workers=1"
     for hook in hooks:
         if hook.env_transforms() or hook.env_wrappers() or hook.env_info_keys():

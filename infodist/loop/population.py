@@ -42,7 +42,7 @@ from infodist.errors import ConfigError
 from infodist.loop.checkpoint import rng_state, set_rng_state
 from infodist.loop.models import ConvEncoder, make_actor_critic, patches_2x2
 from infodist.loop.ppo import COLLECTION_ONLY_KEYS, PPOConfig, make_gae, make_ppo_loss
-from infodist.loop.rollout import FastRollout, sample_categorical
+from infodist.loop.rollout import FastRollout, sample_categorical, steps_envs_in_process
 from infodist.loop.trainer import Trainer, batch_metrics, optimizer_groups
 
 #: ClipPPOLoss outputs a population run logs as its own (means over its minibatch).
@@ -215,7 +215,7 @@ def not_poolable(cfg: Any) -> str | None:
         return "analysis hooks are on"
     if not str(cfg.method.loss.get("_target_", "")).endswith("make_ppo_loss"):
         return f"method={cfg.method.name} has its own loss"
-    if not cfg.fast_rollout or cfg.pipeline or cfg.num_workers > 1:
+    if not steps_envs_in_process(cfg):
         return "it collects with env workers, a pipeline or TorchRL's Collector"
     if cfg.get("async_collection"):
         return "it collects asynchronously (async_collection=true)"

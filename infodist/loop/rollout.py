@@ -40,6 +40,12 @@ def sample_categorical(
     return action, log_p.gather(-1, action.unsqueeze(-1)).squeeze(-1)
 
 
+def steps_envs_in_process(cfg) -> bool:
+    """The run collects with ``FastRollout`` in its own process: no env workers, no pipeline,
+    not TorchRL's Collector (what populations and async collection build on)."""
+    return bool(cfg.fast_rollout and not cfg.pipeline and cfg.num_workers <= 1)
+
+
 class FastRollout:
     """Iterate over ``[num_envs, steps]`` batches until ``total_frames`` are collected."""
 

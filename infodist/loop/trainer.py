@@ -308,12 +308,15 @@ class Trainer:
         """First-run layouts come from ``cfg.seed``; a resume draws a fresh, fixed stream."""
         if self.ctx.updates == 0:
             return int(self.cfg.seed)
-        seq = np.random.SeedSequence([int(self.cfg.seed), self.ctx.updates])
-        return int(seq.generate_state(1, dtype=np.uint32)[0])
+        return self._sitting_seed()
 
     def _worker_seed(self) -> int:
         """The async collection worker's action-sampling stream (its own, per sitting)."""
-        seq = np.random.SeedSequence([int(self.cfg.seed), self.ctx.updates, 1])
+        return self._sitting_seed(1)
+
+    def _sitting_seed(self, *stream: int) -> int:
+        """A fixed seed of (``cfg.seed``, updates so far, ``stream``): one per sitting."""
+        seq = np.random.SeedSequence([int(self.cfg.seed), self.ctx.updates, *stream])
         return int(seq.generate_state(1, dtype=np.uint32)[0])
 
     def make_collector(self) -> Collector | FastRollout | AsyncRollout:
@@ -347,7 +350,7 @@ class Trainer:
             wrappers=[w for hook in hooks for w in hook.env_wrappers()],
             info_keys=[k for hook in hooks for k in hook.env_info_keys()],
         )
-        env_transforms = [t for hook in self.method.hooks for t in hook.env_transforms()]
+        env_transforms = [t for hook in hooks for t in hook.env_transforms()]
         policy = self.model.get_policy_operator()
         if cfg.fast_rollout and not env_transforms:
             rollout = PipelinedRollout if cfg.pipeline else FastRollout

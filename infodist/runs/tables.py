@@ -186,9 +186,14 @@ def results_table(
     if 0 < hard["target"].nunique() < scores["target"].nunique():
         rows += aggregate_rows(hard, n_resamples, seed, HARD_AGGREGATE)
         aggregates.append(HARD_AGGREGATE)
-    table = pd.DataFrame(rows, columns=CSV_COLUMNS)
+    return in_fixed_order(pd.DataFrame(rows, columns=CSV_COLUMNS), aggregates)
+
+
+def in_fixed_order(table: pd.DataFrame, aggregates: Sequence[str] = ()) -> pd.DataFrame:
+    """Rows sorted by method then target in the report's orders, ``aggregates`` (pseudo
+    targets such as ``all``) after each method's real targets."""
     methods = ordered(table["method"], METHOD_ORDER)
-    targets = ordered(set(table["target"]) - set(aggregates), TARGET_ORDER) + aggregates
+    targets = ordered(set(table["target"]) - set(aggregates), TARGET_ORDER) + list(aggregates)
     table["method"] = pd.Categorical(table["method"], methods, ordered=True)
     table["target"] = pd.Categorical(table["target"], targets, ordered=True)
     table = table.sort_values(["method", "target"]).reset_index(drop=True)
@@ -311,16 +316,7 @@ def start_table(
             rows.append({"method": run.method, "target": run.env, "value": value})
     frame = pd.DataFrame(rows, columns=["method", "target", "value"])
     table = frame.groupby(["method", "target"])["value"].agg(["mean", "min", "max", "count"])
-    table = table.reset_index()
-    methods = ordered(table["method"], METHOD_ORDER)
-    targets = ordered(table["target"], TARGET_ORDER)
-    table["method"] = pd.Categorical(table["method"], methods, ordered=True)
-    table["target"] = pd.Categorical(table["target"], targets, ordered=True)
-    return (
-        table.sort_values(["method", "target"])
-        .reset_index(drop=True)
-        .astype({"method": str, "target": str})
-    )
+    return in_fixed_order(table.reset_index())
 
 
 def start_tables(transfer: Sequence[Run]) -> dict[str, pd.DataFrame]:
