@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import pytest
+from omegaconf import OmegaConf
 
 from infodist.config import compose
+from infodist.loop.trainer import comparable_config
 from infodist.stages.cache import stage_key
 
 BASE = ("method=sparse", "env=multiroom_n2", "seed=0", "run_dir=/tmp/infodist-key-test")
@@ -47,6 +49,25 @@ def test_overrides_that_change_a_result_change_the_key(override):
 )
 def test_result_neutral_overrides_keep_the_key(override):
     assert key(override) == key()
+
+
+def test_the_default_key_is_pinned():
+    """Cached stages stay reusable across code changes: this is the key the code of the
+    study's stages (150c300) gave. A config field added with a default changes it unless
+    listed in ``ADDED_FIELDS``; a change that alters results bumps ``RESULTS_VERSION`` (and
+    then this pin)."""
+    assert key() == "fd40f46fa397f767"
+    assert key("method=infodist") == "e64a7d9c9b4b67b4"
+
+
+def test_an_added_field_counts_only_away_from_its_old_behaviour():
+    """``async_collection`` is left out at false (the code before it) and counts when true,
+    in the cache key and in the resume check of a checkpoint written before it existed."""
+    assert key("async_collection=true") != key()
+    cfg = OmegaConf.to_container(compose(list(BASE)), resolve=True)
+    older = {k: v for k, v in cfg.items() if k != "async_collection"}
+    assert comparable_config(older) == comparable_config(cfg)
+    assert comparable_config(older) != comparable_config({**cfg, "async_collection": True})
 
 
 def test_method_settings_are_part_of_the_key():

@@ -36,6 +36,13 @@ RESULT_NEUTRAL_KEYS = (
 #: is recomputed), or be run as part of another curriculum stage.
 EXTENDABLE_KEYS = ("total_frames", "eval", "curriculum", "stage")
 
+#: Fields added after runs and stages were stored, each with the value that reproduces the
+#: code before it. At that value a field is left out of the comparison, so a stage cached or
+#: a checkpoint written before the field existed still matches (a new field would otherwise
+#: change every cache key: tests/test_cache.py pins the default key). A field whose default
+#: computes something new instead needs ``infodist.stages.cache.RESULTS_VERSION`` bumped.
+ADDED_FIELDS: dict[str, Any] = {"async_collection": False}
+
 #: Config-group choices already spelled out by the run directory's path.
 IN_RUN_PATH = ("method", "env", "seed")
 
@@ -56,10 +63,15 @@ def is_result_neutral(key: str) -> bool:
 def resume_comparable(container: Mapping[str, Any]) -> dict[str, Any]:
     """The top-level entries of a resolved config that must match for a resume.
 
-    ``eval`` is extendable as a whole, so the nested ``eval.num_envs`` needs no special case.
+    ``eval`` is extendable as a whole, so the nested ``eval.num_envs`` needs no special case;
+    an ``ADDED_FIELDS`` entry at its old-behaviour value is left out.
     """
     skip = {k for k in RESULT_NEUTRAL_KEYS if "." not in k} | set(EXTENDABLE_KEYS)
-    return {k: v for k, v in container.items() if k not in skip}
+    return {
+        k: v
+        for k, v in container.items()
+        if k not in skip and not (k in ADDED_FIELDS and v == ADDED_FIELDS[k])
+    }
 
 
 def run_name(override_dirname: str) -> str:
