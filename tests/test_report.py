@@ -376,7 +376,7 @@ def test_early_training_success_averages_only_the_first_frames():
     assert tables.start_value(run, "train/success") == pytest.approx(0.1)
     assert math.isnan(tables.start_value(run, "train/success", until_frames=10_000))
     names = [name for name, _, _ in tables.START_METRICS]
-    assert names == ["entropy", "zero_shot_success", "early_train_success"]
+    assert names == ["entropy", "zero_shot_success", "early_train_success", "early_train_length"]
 
 
 def test_mixed_targets_get_a_hard_target_aggregate_too():

@@ -226,6 +226,11 @@ START_TEXT = {
         "Training success over the first 50k target frames",
         "mean `train/success` of the sampled policy's episodes, updates up to 50k frames.",
     ),
+    "early_train_length": (
+        "Training episode length over the first 50k target frames",
+        "mean `train/length` of the same episodes; horizons 40 (two rooms) and 60 (three): on "
+        "the lava targets a short mean at low success means episodes ending in lava.",
+    ),
 }
 
 

@@ -282,6 +282,9 @@ def improvement_table(
 #: deterministic the transferred policy is on the target before the target shaped it.
 ENTROPY_KEY = "ppo/entropy"
 TRAIN_SUCCESS = "train/success"
+#: Training episodes' length: on the lava targets an unsuccessful episode shorter than the
+#: horizon ended in lava, so a short mean at low success means early deaths.
+TRAIN_LENGTH = "train/length"
 #: Frames over which the transfer's early training success is averaged.
 EARLY_FRAMES = 50_000
 
@@ -302,6 +305,7 @@ START_METRICS = (
     ("entropy", ENTROPY_KEY, None),
     ("zero_shot_success", EVAL_SUCCESS, None),
     ("early_train_success", TRAIN_SUCCESS, EARLY_FRAMES),
+    ("early_train_length", TRAIN_LENGTH, EARLY_FRAMES),
 )
 
 
