@@ -1,0 +1,128 @@
+"""How each method's transferred source policy ends its episodes on a target, zero-shot.
+
+    python scripts/episode_ends.py runs/study [--envs multiroom_lava,multiroom_n3_lava]
+        [--episodes 200] [--out results/study/episode_ends.md]
+
+The cheap test of a lava failure (issue 16's "InfODist's lava failure", and Distill's): the
+source stage the study transferred for each method (``sources.json``'s ``best``) acts on the
+target before any target update, greedily and sampled (the transfer's first data), and each
+episode is classed by how it ended: success, lava (the agent stands on lava when it
+terminates) or timeout, with the mean step of the lava deaths. Same layouts for every method
+(``episode_seeds``); sampled actions from a fixed torch seed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from infodist.envs import make_env
+from infodist.loop.checkpoint import load_checkpoint
+from infodist.loop.evaluation import episode_seeds
+from infodist.loop.models import OBS_KEY
+from infodist.loop.policy import model_from_checkpoint
+from infodist.runs.files import CHECKPOINT_NAME
+
+MODES = {"greedy": ExplorationType.DETERMINISTIC, "sampled": ExplorationType.RANDOM}
+
+
+def transferred_sources(study: Path) -> dict[str, Path]:
+    """Method -> the source run its transfers loaded (``best`` of its transfer jobs'
+    sources.json, under ``study/<method>/``; source-only jobs such as dense's are skipped)."""
+    chosen: dict[str, Path] = {}
+    for path in sorted(study.glob("*/*/seed*/sources.json")):
+        best = json.loads(path.read_text()).get("best") or {}
+        if best.get("run_dir") and best.get("method") == path.parts[-4]:
+            chosen.setdefault(best["method"], Path(best["run_dir"]))
+    return chosen
+
+
+def end_of(env, terminated: bool, reward: float) -> str:
+    """How an episode that just stopped ended: success, lava (the agent stands on it) or
+    timeout (truncated, or terminated anywhere else)."""
+    if terminated and reward > 0:
+        return "success"
+    base = env.unwrapped
+    cell = base.grid.get(*base.agent_pos)
+    if terminated and cell is not None and cell.type == "lava":
+        return "lava"
+    return "timeout"
+
+
+@torch.no_grad()
+def episode_ends(model, env_name: str, episodes: int, mode: str, seed: int = 0) -> dict:
+    """Shares of episodes ending in success, lava and timeout; mean step of a lava death."""
+    policy = model.get_policy_operator()
+    torch.manual_seed(seed)
+    env = make_env(env_name)
+    ends = {"success": 0, "lava": 0, "timeout": 0}
+    death_steps = []
+    for layout in episode_seeds(seed, episodes):
+        obs, _ = env.reset(seed=layout)
+        steps, terminated, truncated = 0, False, False
+        while not (terminated or truncated):  # the env's horizon truncates every episode
+            td = TensorDict({OBS_KEY: torch.as_tensor(obs[None])}, batch_size=[1])
+            with set_exploration_type(MODES[mode]):
+                action = int(policy(td).get("action")[0])
+            obs, reward, terminated, truncated, _ = env.step(action)
+            steps += 1
+        end = end_of(env, terminated, reward)
+        ends[end] += 1
+        if end == "lava":
+            death_steps.append(steps)
+    env.close()
+    row = {end: count / episodes for end, count in ends.items()}
+    row["lava_step"] = float(np.mean(death_steps)) if death_steps else float("nan")
+    return row
+
+
+def markdown(rows: list[dict], episodes: int) -> str:
+    lines = [
+        "# How the transferred source policies end their episodes on the lava targets, zero-shot",
+        "",
+        f"`python scripts/episode_ends.py` ({episodes} fresh layouts per cell, the same for every "
+        "method; `sampled` is the transfer's first data). Shares of episodes; `lava step` is the "
+        "mean step of the lava deaths.",
+        "",
+        "| target | mode | method | success | lava | timeout | lava step |",
+        "|---|---|---|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['env']} | {r['mode']} | {r['method']} | {r['success']:.3f} | {r['lava']:.3f} "
+            f"| {r['timeout']:.3f} | {r['lava_step']:.1f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("study", type=Path)
+    parser.add_argument("--envs", default="multiroom_lava,multiroom_n3_lava")
+    parser.add_argument("--episodes", type=int, default=200)
+    parser.add_argument("--out", type=Path)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    sources = transferred_sources(args.study)
+    rows = []
+    for env_name in args.envs.split(","):
+        for mode in MODES:
+            for method, run_dir in sources.items():
+                model = model_from_checkpoint(load_checkpoint(run_dir / CHECKPOINT_NAME))
+                row = episode_ends(model, env_name, args.episodes, mode)
+                rows.append({"env": env_name, "mode": mode, "method": method, **row})
+                print(rows[-1], flush=True)
+    text = markdown(rows, args.episodes)
+    if args.out:
+        args.out.write_text(text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
