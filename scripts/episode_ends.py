@@ -8,7 +8,10 @@ source stage the study transferred for each method (``sources.json``'s ``best``)
 target before any target update, greedily and sampled (the transfer's first data), and each
 episode is classed by how it ended: success, lava (the agent stands on lava when it
 terminates) or timeout, with the mean step of the lava deaths. Same layouts for every method
-(``episode_seeds``); sampled actions from a fixed torch seed.
+(``episode_seeds``); sampled actions from a fixed torch seed. Then, from the transfer runs'
+``metrics.csv``, how fast each method stops dying: the training episodes' mean length and
+success per window of target frames (seed means; horizons 40 and 60, so at low success a short
+episode is a lava death).
 """
 
 from __future__ import annotations
@@ -28,8 +31,11 @@ from infodist.loop.evaluation import episode_seeds
 from infodist.loop.models import OBS_KEY
 from infodist.loop.policy import model_from_checkpoint
 from infodist.runs.files import CHECKPOINT_NAME
+from infodist.runs.read import collect_runs, split_runs
 
 MODES = {"greedy": ExplorationType.DETERMINISTIC, "sampled": ExplorationType.RANDOM}
+#: Windows of target frames, (start, end], over which training episodes are averaged.
+WINDOWS = ((0, 25_000), (25_000, 50_000), (50_000, 100_000), (100_000, 200_000))
 
 
 def transferred_sources(study: Path) -> dict[str, Path]:
@@ -82,6 +88,46 @@ def episode_ends(model, env_name: str, episodes: int, mode: str, seed: int = 0) 
     return row
 
 
+def transfer_windows(study: Path, envs: list[str]) -> list[dict]:
+    """Per (target, method): seed means of training length and success in each window."""
+    transfer, _ = split_runs(collect_runs(study))
+    rows = []
+    for env_name in envs:
+        methods = dict.fromkeys(r.method for r in transfer if r.env == env_name)
+        for method in methods:
+            runs = [r for r in transfer if (r.env, r.method) == (env_name, method)]
+            row: dict = {"env": env_name, "method": method, "seeds": len(runs)}
+            for lo, hi in WINDOWS:
+                cells = [
+                    r.metrics[(r.metrics["frames"] > lo) & (r.metrics["frames"] <= hi)]
+                    for r in runs
+                ]
+                row[(lo, hi)] = tuple(
+                    float(np.nanmean([c[col].mean() for c in cells]))
+                    for col in ("train/length", "train/success")
+                )
+            rows.append(row)
+    return rows
+
+
+def windows_markdown(rows: list[dict]) -> list[str]:
+    head = [f"{lo // 1000}-{hi // 1000}k" for lo, hi in WINDOWS]
+    lines = [
+        "",
+        "## During transfer: training episode length / success per window of target frames",
+        "",
+        "Seed means from the transfer runs' `metrics.csv`; horizons 40 (lava) and 60 "
+        "(n3_lava), so at low success a short episode is a lava death.",
+        "",
+        f"| target | method | seeds | {' | '.join(head)} |",
+        "|---|---|---:|" + "---:|" * len(head),
+    ]
+    for r in rows:
+        cells = " | ".join(f"{r[w][0]:.1f} / {r[w][1]:.2f}" for w in WINDOWS)
+        lines.append(f"| {r['env']} | {r['method']} | {r['seeds']} | {cells} |")
+    return lines
+
+
 def markdown(rows: list[dict], episodes: int) -> str:
     lines = [
         "# How the transferred source policies end their episodes on the lava targets, zero-shot",
@@ -119,6 +165,7 @@ def main() -> None:
                 rows.append({"env": env_name, "mode": mode, "method": method, **row})
                 print(rows[-1], flush=True)
     text = markdown(rows, args.episodes)
+    text += "\n".join(windows_markdown(transfer_windows(args.study, args.envs.split(",")))) + "\n"
     if args.out:
         args.out.write_text(text)
     print(text)
