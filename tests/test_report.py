@@ -13,7 +13,7 @@ import pytest
 from PIL import Image
 
 from infodist import report
-from infodist.runs import read, tables, verdicts
+from infodist.runs import markdown, read, tables, verdicts
 from tests.conftest import run_module
 
 METHODS = ("infodist", "sparse")
@@ -395,3 +395,24 @@ def test_mixed_targets_get_a_hard_target_aggregate_too():
     # only hard targets: no second aggregate
     only_hard = tables.results_table(scores[scores["target"] != "multiroom_n3"], n_resamples=50)
     assert tables.HARD_AGGREGATE not in set(only_hard["target"])
+
+
+def test_frames_to_threshold_per_target_is_a_median_with_the_seeds_that_reached_it():
+    """The second primary metric: median over seeds, ``inf`` (never) once half never reach 0.9."""
+    frames = {"infodist": [10_000.0, math.inf, 30_000.0], "sparse": [math.inf, math.inf, 5_000.0]}
+    rows = [
+        {"method": m, "target": "multiroom_key", "seed": s, "final_success": 0.5, "auc": 0.5}
+        | {"frames_to_threshold": f, "path": "."}
+        for m, values in frames.items()
+        for s, f in enumerate(values)
+    ]
+    table = tables.results_table(pd.DataFrame(rows), n_resamples=20).set_index(["method", "target"])
+    ours = table.loc[("infodist", "multiroom_key")]
+    assert ours["frames_to_threshold_median"] == 30_000
+    assert (ours["frames_to_threshold_min"], ours["frames_to_threshold_reached"]) == (10_000, 2)
+    theirs = table.loc[("sparse", "multiroom_key")]
+    assert math.isinf(theirs["frames_to_threshold_median"])
+    assert theirs["frames_to_threshold_reached"] == 1
+    lines = markdown.transfer_markdown(table.reset_index())
+    assert "| infodist | 30k [10k, never] (2/3) |" in lines
+    assert "| sparse | never [5k, never] (1/3) |" in lines

@@ -66,6 +66,7 @@ def transfer_markdown(table: pd.DataFrame) -> list[str]:
                 )
             rows.append(cells)
         lines += markdown_table(["method", *targets], rows)
+    lines += frames_markdown(per_target, methods, targets)
     level = int(round(100 * CI_LEVEL))
     titles = {
         AGGREGATE_TARGET: "Aggregate over targets",
@@ -90,6 +91,32 @@ def transfer_markdown(table: pd.DataFrame) -> list[str]:
         header = ["method", "targets", "scores", "final success IQM", "AUC IQM"]
         lines += markdown_table(header, rows)
     return lines
+
+
+def kilo_frames(frames: float) -> str:
+    return "never" if math.isinf(frames) else f"{frames / 1000:.0f}k"
+
+
+def frames_markdown(per_target: pd.DataFrame, methods: list, targets: list) -> list[str]:
+    """The second primary metric: frames to greedy 0.9, median [min, max] over seeds."""
+    cells = {
+        (r["method"], r["target"]): (
+            f"{kilo_frames(r['frames_to_threshold_median'])} "
+            f"[{kilo_frames(r['frames_to_threshold_min'])}, "
+            f"{kilo_frames(r['frames_to_threshold_max'])}] "
+            f"({int(r['frames_to_threshold_reached'])}/{r['n_seeds']})"
+        )
+        for _, r in per_target.iterrows()
+    }
+    rows = [[m, *(cells.get((m, t), "") for t in targets)] for m in methods]
+    return [
+        "## Frames to greedy success 0.9 per target: median [min, max] (seeds reaching it / seeds)",
+        "",
+        *markdown_table(["method", *targets], rows),
+        "`never`: not reached within the target's budget (the median is `never` once half the "
+        "seeds never reach it).",
+        "",
+    ]
 
 
 def portable_path(path: Path) -> str:

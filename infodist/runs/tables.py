@@ -65,6 +65,10 @@ CSV_COLUMNS = (
     "auc_iqm",
     "auc_iqm_ci_low",
     "auc_iqm_ci_high",
+    "frames_to_threshold_median",
+    "frames_to_threshold_min",
+    "frames_to_threshold_max",
+    "frames_to_threshold_reached",
 )
 
 
@@ -139,13 +143,27 @@ def summarise(values: pd.Series) -> dict[str, float]:
     return {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max())}
 
 
+def frames_summary(frames: pd.Series) -> dict[str, float]:
+    """Median, min, max over seeds of frames to 0.9 (``inf``: not reached; the median is
+    ``inf`` once half the seeds never reach it) and how many seeds reached it."""
+    return {
+        "median": float(frames.median()),
+        "min": float(frames.min()),
+        "max": float(frames.max()),
+        "reached": int(np.isfinite(frames).sum()),
+    }
+
+
 def per_target_rows(scores: pd.DataFrame) -> list[dict]:
-    """Mean, min, max over seeds of final success and AUC per (method, target)."""
+    """Mean, min, max over seeds of final success and AUC, and frames to 0.9's median,
+    min, max and seeds reaching it, per (method, target)."""
     rows = []
     for (method, target), group in scores.groupby(["method", "target"]):
         row = {"method": method, "target": target, "n_targets": 1, "n_seeds": len(group)}
         for metric in ("final_success", "auc"):
             row.update({f"{metric}_{k}": v for k, v in summarise(group[metric]).items()})
+        frames = frames_summary(group["frames_to_threshold"])
+        row.update({f"frames_to_threshold_{k}": v for k, v in frames.items()})
         rows.append(row)
     return rows
 
