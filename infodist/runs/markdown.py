@@ -232,8 +232,9 @@ def verdicts_markdown(verdicts: pd.DataFrame) -> list[str]:
         "*contradicted* when the CI lies below 0.5 and the reverse p <= 0.05; transfer "
         "comparisons are decided on AUC and may be vetoed by frames to 0.9 (the hard targets). "
         "A claim is reproduced when every comparison holds, not reproduced when one is "
-        "contradicted, else undecided. Source-stage claims compare the 3 source seeds on M1, "
-        "where the smallest possible p is 0.05.",
+        "contradicted, else undecided. Source-stage claims compare each method's source "
+        "seeds on M1 (`runs`); with n v m seeds the smallest possible p is 1 / C(n + m, n): "
+        "0.05 for 3 v 3, 0.004 for 5 v 5.",
         "",
     ]
     return lines
