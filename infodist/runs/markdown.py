@@ -97,7 +97,9 @@ def kilo_frames(frames: float) -> str:
     return "never" if math.isinf(frames) else f"{frames / 1000:.0f}k"
 
 
-def frames_markdown(per_target: pd.DataFrame, methods: list, targets: list) -> list[str]:
+def frames_markdown(
+    per_target: pd.DataFrame, methods: Sequence[str], targets: Sequence[str]
+) -> list[str]:
     """The second primary metric: frames to greedy 0.9, median [min, max] over seeds."""
     cells = {
         (r["method"], r["target"]): (
