@@ -14,8 +14,10 @@ SOURCE=${SOURCE:?set SOURCE to the best sparse source checkpoint of the study}
   async_collection=false,true total_frames=200000 eval.every_frames=25000 eval.episodes=100 \
   progress=false hydra.sweep.dir=runs/async_ab/m1
 # The study's transfer settings (infodist.stages.curriculum.transfer_config) spelled out on a
-# one-stage run from the study's best sparse source: a curriculum override such as
-# +curriculum.transfer_ppo.async_collection=true would change the source stages' cache key.
+# one-stage run from the study's best sparse source. (Written when the new async_collection
+# field moved every stage key, so a curriculum job would have retrained the sources; curriculum
+# overrides never entered the key, and since infodist.runs.keys.ADDED_FIELDS the study's cache
+# matches again, but the one-stage form keeps the runs already made.)
 "$PY" -m infodist.train -m seed=0,1,2 env=multiroom_n3,multiroom_ball method=sparse \
   async_collection=true 'curriculum.source=${env.name}' init_from="$SOURCE" \
   normalize_advantage=true total_frames=100000 eval.every_frames=25000 eval.episodes=100 \

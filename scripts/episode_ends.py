@@ -31,6 +31,7 @@ from infodist.loop.evaluation import episode_seeds
 from infodist.loop.models import OBS_KEY
 from infodist.loop.policy import model_from_checkpoint
 from infodist.runs.files import CHECKPOINT_NAME
+from infodist.runs.markdown import markdown_table
 from infodist.runs.read import collect_runs, split_runs
 
 MODES = {"greedy": ExplorationType.DETERMINISTIC, "sampled": ExplorationType.RANDOM}
@@ -112,23 +113,28 @@ def transfer_windows(study: Path, envs: list[str]) -> list[dict]:
 
 def windows_markdown(rows: list[dict]) -> list[str]:
     head = [f"{lo // 1000}-{hi // 1000}k" for lo, hi in WINDOWS]
-    lines = [
+    cells = [
+        [r["env"], r["method"], r["seeds"], *(f"{r[w][0]:.1f} / {r[w][1]:.2f}" for w in WINDOWS)]
+        for r in rows
+    ]
+    return [
         "",
         "## During transfer: training episode length / success per window of target frames",
         "",
         "Seed means from the transfer runs' `metrics.csv`; horizons 40 (lava) and 60 "
         "(n3_lava), so at low success a short episode is a lava death.",
         "",
-        f"| target | method | seeds | {' | '.join(head)} |",
-        "|---|---|---:|" + "---:|" * len(head),
+        *markdown_table(["target", "method", "seeds", *head], cells),
     ]
-    for r in rows:
-        cells = " | ".join(f"{r[w][0]:.1f} / {r[w][1]:.2f}" for w in WINDOWS)
-        lines.append(f"| {r['env']} | {r['method']} | {r['seeds']} | {cells} |")
-    return lines
 
 
 def markdown(rows: list[dict], episodes: int) -> str:
+    header = ["target", "mode", "method", "success", "lava", "timeout", "lava step"]
+    cells = [
+        [r["env"], r["mode"], r["method"], r["success"], r["lava"], r["timeout"]]
+        + [f"{r['lava_step']:.1f}"]
+        for r in rows
+    ]
     lines = [
         "# How the transferred source policies end their episodes on the lava targets, zero-shot",
         "",
@@ -136,15 +142,9 @@ def markdown(rows: list[dict], episodes: int) -> str:
         "method; `sampled` is the transfer's first data). Shares of episodes; `lava step` is the "
         "mean step of the lava deaths.",
         "",
-        "| target | mode | method | success | lava | timeout | lava step |",
-        "|---|---|---|---:|---:|---:|---:|",
+        *markdown_table(header, cells),
     ]
-    for r in rows:
-        lines.append(
-            f"| {r['env']} | {r['mode']} | {r['method']} | {r['success']:.3f} | {r['lava']:.3f} "
-            f"| {r['timeout']:.3f} | {r['lava_step']:.1f} |"
-        )
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines)
 
 
 def main() -> None:
@@ -155,17 +155,19 @@ def main() -> None:
     parser.add_argument("--out", type=Path)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    sources = transferred_sources(args.study)
+    models = {
+        method: model_from_checkpoint(load_checkpoint(run_dir / CHECKPOINT_NAME))
+        for method, run_dir in transferred_sources(args.study).items()
+    }
     rows = []
     for env_name in args.envs.split(","):
         for mode in MODES:
-            for method, run_dir in sources.items():
-                model = model_from_checkpoint(load_checkpoint(run_dir / CHECKPOINT_NAME))
+            for method, model in models.items():
                 row = episode_ends(model, env_name, args.episodes, mode)
                 rows.append({"env": env_name, "mode": mode, "method": method, **row})
                 print(rows[-1], flush=True)
     text = markdown(rows, args.episodes)
-    text += "\n".join(windows_markdown(transfer_windows(args.study, args.envs.split(",")))) + "\n"
+    text += "\n".join(windows_markdown(transfer_windows(args.study, args.envs.split(","))))
     if args.out:
         args.out.write_text(text)
     print(text)

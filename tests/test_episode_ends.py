@@ -5,9 +5,8 @@ from __future__ import annotations
 from minigrid.core.world_object import Goal, Lava
 
 from infodist.envs import make_env
+from infodist.envs.oracle import FORWARD
 from scripts.episode_ends import end_of
-
-FORWARD = 2
 
 
 def _step_onto(obj) -> tuple:
