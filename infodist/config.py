@@ -57,6 +57,9 @@ class CurriculumConfig:
 
     source: str = SOURCE_ENV
     source_seeds: int = 3
+    # Replicate r draws its source seeds r*source_seeds .. (r+1)*source_seeds - 1 (teachers and
+    # guides are seeded by their source seed): independent best-of-n selections of one method
+    replicate: int = 0
     source_frames: int = 200_000  # budget of each source run
     transfer_frames: int = 300_000  # budget of the transfer run on a target not in the next
     # per-target budgets that replace transfer_frames, e.g. {multiroom_key: 1000000}
@@ -227,6 +230,12 @@ def validate(cfg: DictConfig) -> None:
         "curriculum.source_seeds",
         cfg.curriculum.source_seeds,
         "a positive integer",
+    )
+    _require(
+        cfg.curriculum.get("replicate", 0) >= 0,
+        "curriculum.replicate",
+        cfg.curriculum.get("replicate", 0),
+        "an integer >= 0",
     )
     for key in ("source_frames", "transfer_frames"):
         _require(

@@ -74,6 +74,29 @@ def test_transfer_starts_from_the_best_source_policy(make_cfg, tmp_path):
     assert source_cfg.env.name == "multiroom_n2" and source_cfg.seed == 1
 
 
+def test_a_replicate_selects_from_its_own_source_seeds(make_cfg, tmp_path):
+    """Replicate r of a best-of-2 selection trains and ranks seeds 2r and 2r + 1 only."""
+    cfg = make_cfg(
+        "env=multiroom_ball",
+        f"cache_dir={tmp_path / 'cache'}",
+        *CURRICULUM,
+        "curriculum.replicate=1",
+    )
+    summary = run_curriculum(cfg)
+    sources = json.loads((tmp_path / "run" / "sources.json").read_text())
+    assert [s["seed"] for s in sources["all"]] == [2, 3]
+    assert summary["replicate"] == 1 and summary["source_seeds"] == [2, 3]
+    assert summary["source_seed"] in (2, 3)
+
+
+def test_a_negative_replicate_is_refused(make_cfg):
+    from infodist.config import validate
+    from infodist.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="curriculum.replicate=-1"):
+        validate(make_cfg("curriculum.replicate=-1"))
+
+
 def test_stage_transfer_needs_cached_sources(make_cfg, tmp_path):
     cfg = make_cfg("env=multiroom_ball", "stage=transfer", f"cache_dir={tmp_path}", *CURRICULUM)
     with pytest.raises(InfodistError, match="stage=source"):

@@ -8,6 +8,7 @@
 # plain PPO finds each target (results/paper-small/README.md).
 source: multiroom_n2
 source_seeds: 3
+replicate: 0  # replicate r: source seeds r*source_seeds .. (r+1)*source_seeds - 1
 source_frames: 200000
 transfer_frames: 300000
 eval_every: 25000

@@ -3,6 +3,7 @@
 ``python -m infodist.train method=M env=E``:
 - E is the source env (``curriculum.source``): one run of M, in the job dir.
 - E is a target: M's source stage on the source env for ``curriculum.source_seeds`` seeds
+  (replicate ``curriculum.replicate`` = r: seeds r*n .. r*n + n - 1)
   (cached and shared between jobs), the best seed (highest greedy source success, then
   fewest frames to the threshold) is loaded into plain PPO on E for
   ``curriculum.transfer_frames``, with greedy evaluation every ``curriculum.eval_every``.
@@ -49,10 +50,16 @@ def best_source(summaries: list[dict[str, Any]]) -> dict[str, Any]:
     return min(summaries, key=rank)
 
 
+def source_seeds(cfg: DictConfig) -> list[int]:
+    """The seeds of the job's source selection: replicate r holds seeds r*n .. r*n + n - 1."""
+    n, replicate = int(cfg.curriculum.source_seeds), int(cfg.curriculum.get("replicate", 0))
+    return list(range(replicate * n, (replicate + 1) * n))
+
+
 def run_sources(cfg: DictConfig, train: bool) -> list[dict[str, Any]]:
     """Summaries (with ``run_dir``) of every source seed; trains missing ones if ``train``."""
     summaries = []
-    for seed in range(cfg.curriculum.source_seeds):
+    for seed in source_seeds(cfg):
         stage_cfg = source_config(cfg, seed)
         run_dir = cached_stage(stage_cfg, "sources") if train else stage_dir(stage_cfg, "sources")
         path = run_dir / SUMMARY_NAME
@@ -120,6 +127,8 @@ def plan_job(cfg: DictConfig) -> Job:
         "source_run": source["run_dir"] if source else None,
         "source_seed": source["seed"] if source else None,
         "source_success": source["final_success"] if source else None,
+        "replicate": int(cfg.curriculum.get("replicate", 0)),
+        "source_seeds": source_seeds(cfg) if source else None,
     }
     init_from = str(Path(source["run_dir"]) / CHECKPOINT_NAME) if source else None
     return Job(prepare(transfer_config(cfg, init_from)), summary_extra=extra)
