@@ -106,9 +106,9 @@ def test_bad_backend_or_device_is_refused_in_one_line(make_cfg, overrides, messa
     assert "\n" not in str(error.value)
 
 
-def test_what_the_batched_engine_cannot_run_yet_is_refused_by_name(make_cfg, teacher):
-    trainer = Trainer(make_cfg(BATCHED, "method=explore", f"method.guide={teacher}"))
-    with pytest.raises(ConfigError, match="JumpStart acts inside the env"):
+def test_what_the_batched_engine_cannot_run_is_refused_by_name(make_cfg):
+    trainer = Trainer(make_cfg(BATCHED, "async_collection=true"))
+    with pytest.raises(ConfigError, match="async_collection=true runs the gym envs"):
         make_collector(trainer.parts, 0, 0)
     assert not_poolable(make_cfg(BATCHED)) is None  # populations do run on it
 

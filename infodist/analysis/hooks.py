@@ -18,7 +18,8 @@ from infodist.loop.models import FEATURES_KEY, OBS_KEY
 class VisitationHook(TrainingHook):
     """Per-episode off-path visits (Fig. 5a): batch mean and running mean over episodes.
 
-    The env counts them: this hook wraps every training env in ``OffPathVisitCounter``.
+    The env counts them: this hook wraps every training env in ``OffPathVisitCounter``, or
+    on the batched engine turns on its own counter (the same rule).
     """
 
     def __init__(self) -> None:
@@ -30,6 +31,9 @@ class VisitationHook(TrainingHook):
 
     def env_info_keys(self) -> tuple[str, ...]:
         return (VISITS_KEY,)
+
+    def batched_env_options(self) -> dict[str, Any]:
+        return {"offpath_visits": True}
 
     def after_update(self, batch: TensorDictBase, ctx: TrainContext) -> dict[str, float]:
         done = batch.get(("next", "done")).squeeze(-1)

@@ -2,7 +2,8 @@
 
 Each episode draws one cell of the first room that is not on the oracle's shortest path
 and counts the agent's visits to it; a policy that explores task-irrelevant states
-visits it more. The count travels in ``info["offpath_visits"]`` (running, per step).
+visits it more. The count travels in ``info["offpath_visits"]`` (running, per step). The
+batched engine counts the same way (``BatchedMiniGridEnv(offpath_visits=True)``).
 """
 
 from __future__ import annotations
@@ -12,16 +13,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from infodist.envs.oracle import first_room_cells, shortest_path_cells
+from infodist.envs.batched import OFFPATH_VISITS_KEY as INFO_KEY
+from infodist.envs.oracle import off_path_cells
 
-INFO_KEY = "offpath_visits"
-
-
-def off_path_cells(env: gym.Env) -> list[tuple[int, int]]:
-    """Free cells of room 0 that the oracle's shortest path never enters."""
-    on_path = set(shortest_path_cells(env))
-    grid = env.unwrapped.grid
-    return [c for c in first_room_cells(env) if c not in on_path and grid.get(*c) is None]
+__all__ = ["INFO_KEY", "OffPathVisitCounter", "off_path_cells"]
 
 
 class OffPathVisitCounter(gym.Wrapper):

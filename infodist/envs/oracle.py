@@ -20,7 +20,13 @@ from minigrid.core.world_object import WorldObj
 
 from infodist.envs.layout import interior_cells
 
-__all__ = ["NoPlanError", "first_room_cells", "shortest_actions", "shortest_path_cells"]
+__all__ = [
+    "NoPlanError",
+    "first_room_cells",
+    "off_path_cells",
+    "shortest_actions",
+    "shortest_path_cells",
+]
 
 # Static cell kinds; movable objects live in the state, not in these.
 FREE, FLOOR, WALL, LAVA, GOAL, DOOR = range(6)
@@ -254,3 +260,11 @@ def shortest_path_cells(env: Any) -> list[tuple[int, int]]:
 def first_room_cells(env: Any) -> list[tuple[int, int]]:
     """The interior (x, y) cells of room 0, the agent's start room, in row-major order."""
     return interior_cells(env.unwrapped.rooms[0])
+
+
+def off_path_cells(env: Any) -> list[tuple[int, int]]:
+    """Free cells of room 0 that the oracle's shortest path never enters: where an agent that
+    wanders off-task goes (the paper's Figure 5a counts visits to one of them)."""
+    on_path = set(shortest_path_cells(env))
+    grid = env.unwrapped.grid
+    return [c for c in first_room_cells(env) if c not in on_path and grid.get(*c) is None]

@@ -169,10 +169,15 @@ def batched_unsupported(cfg: DictConfig, hooks: list[TrainingHook]) -> str | Non
     if cfg.async_collection:
         return "async_collection=true runs the gym envs in a worker"
     for hook in hooks:
-        if hook.env_transforms() or hook.env_wrappers() or hook.env_info_keys():
+        if hook.env_transforms() and not hook.tensor_steps():
             return (
-                f"{type(hook).__name__} acts inside the env (a roll-in, a gym wrapper or info "
-                "keys), which the batched engine does not run yet"
+                f"{type(hook).__name__} adds env transforms and no batched counterpart "
+                "(TrainingHook.tensor_steps)"
+            )
+        if hook.batched_env_options() is None:
+            return (
+                f"{type(hook).__name__} wraps the gym envs and has no batched counterpart "
+                "(TrainingHook.batched_env_options)"
             )
     return None
 
@@ -188,6 +193,8 @@ def make_batched_collector(
             f"env.backend=batched cannot run method={cfg.method.name}: {reason}; use "
             "env.backend=gym"
         )
+    hooks = parts.method.hooks
+    options = {k: v for hook in hooks for k, v in (hook.batched_env_options() or {}).items()}
     env = make_batched_env(
         cfg.env.name,
         cfg.num_envs,
@@ -195,8 +202,10 @@ def make_batched_collector(
         device=cfg.device,
         full_obs=cfg.env.full_obs,
         full_grid=full_grid,
+        **options,
     )
-    return TensorRollout(env, parts.model, frames_per_batch, total)
+    steps = [step for hook in hooks for step in hook.tensor_steps()]
+    return TensorRollout(env, parts.model, frames_per_batch, total, steps=steps)
 
 
 def make_collector(

@@ -153,6 +153,19 @@ class TrainingHook:
         """Transforms appended to the training env (e.g. a roll-in that replaces actions)."""
         return []
 
+    # -- the batched engine's counterparts (env.backend=batched) ---------------------------
+    def tensor_steps(self) -> list[Any]:
+        """What ``env_transforms`` do, as steps of the batched loop
+        (``infodist.loop.tensor_rollout.TensorStep``); a hook with env transforms and none
+        of these cannot run on the batched engine."""
+        return []
+
+    def batched_env_options(self) -> dict[str, Any] | None:
+        """Keyword arguments of ``make_batched_env`` that measure what ``env_wrappers`` and
+        ``env_info_keys`` measure on the gym envs (e.g. ``{"offpath_visits": True}``); None:
+        the hook has no batched counterpart."""
+        return {} if not (self.env_wrappers() or self.env_info_keys()) else None
+
     def batch_transforms(self) -> list[Transform]:
         """Transforms applied to each collected batch before GAE (learned rewards)."""
         return []

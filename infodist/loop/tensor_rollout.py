@@ -5,11 +5,13 @@
 this loop never leaves the device: per step one policy call on ``[N, ...]`` observations,
 one ``step_tensors``, writes into preallocated ``[N, steps]`` buffers on the device, one
 TensorDict per batch. Actions are drawn as ``FastRollout`` draws them (the exponential race,
-``sample_categorical``), from the device's generator.
+``sample_categorical``), from the device's generator. A hook that acts inside the env (JSRL's
+roll-in) does so through a :class:`TensorStep`, the batched counterpart of its env transform.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Protocol
 
 import torch
@@ -33,10 +35,34 @@ class TensorEnv(Protocol):
     def close(self) -> None: ...
 
 
+class TensorStep(Protocol):
+    """What a hook does inside the batched loop, per step: ``flags`` adds entries to the
+    frame about to be acted on (collected as root keys), ``act`` may replace the actions the
+    env executes (the collected action stays the policy's sample), ``observe`` sees the
+    step's ``next`` entries before the done envs' fresh observations."""
+
+    def flags(self, current: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]: ...
+
+    def act(self, frame: dict[str, torch.Tensor], action: torch.Tensor) -> torch.Tensor: ...
+
+    def observe(self, out: dict[str, torch.Tensor]) -> None: ...
+
+
 class TensorRollout(Rollout):
     """``Rollout`` over a batched env's tensor API, on its device (module docstring)."""
 
     env: TensorEnv
+
+    def __init__(self, *args, steps: Sequence[TensorStep] = (), **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.tensor_steps = tuple(steps)
+
+    def _frame(self) -> dict[str, torch.Tensor]:
+        """The current observation entries and every step's flags on them."""
+        frame = dict(self._current)
+        for step in self.tensor_steps:
+            frame.update(step.flags(frame))
+        return frame
 
     def _reset(self) -> dict[str, torch.Tensor]:
         return self.env.reset_tensors()
@@ -51,18 +77,26 @@ class TensorRollout(Rollout):
     @torch.no_grad()
     def rollout(self) -> TensorDict:
         n, steps, device = self.env.num_envs, self.steps, self.env.device
-        root, nxt = self._buffers(self._current), {}
+        frame = self._frame()
+        root, nxt = self._buffers(frame), {}
         actions = torch.empty(n, steps, dtype=torch.int64, device=device)
         log_probs = torch.empty(n, steps, device=device)
         for t in range(steps):
-            for key, value in self._current.items():
+            if t:
+                frame = self._frame()
+            for key, value in frame.items():
                 root[key][:, t] = value
             with torch.inference_mode():
-                logits = self.actor_head(self.encoder(self._current["observation"]))
+                logits = self.actor_head(self.encoder(frame["observation"]))
                 action, log_prob = sample_categorical(logits)
             actions[:, t] = action
             log_probs[:, t] = log_prob
-            out = self.env.step_tensors(action)
+            executed = action
+            for step in self.tensor_steps:
+                executed = step.act(frame, executed)
+            out = self.env.step_tensors(executed)
+            for step in self.tensor_steps:
+                step.observe(out)
             if not nxt:
                 nxt = self._buffers(out)
             for key, value in out.items():

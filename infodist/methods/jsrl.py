@@ -3,6 +3,7 @@
 The guide is a trained M1 policy: ``method.guide=PATH`` to a ``checkpoint.pt``, or, when
 unset, the plain-PPO ("sparse") agent of this seed that the stage layer
 (``infodist.stages.cache.prepare``, from the method's ``needs`` block) trains once and shares.
+On the batched engine the same roll-in runs as a step of the tensor loop (``BatchedRollIn``).
 Guide steps carry ``train_mask`` False, so PPO never sees them (GAE still runs over whole
 trajectories; a learner step's advantage only looks at later, learner, steps).
 """
@@ -19,7 +20,7 @@ from infodist.errors import ConfigError
 from infodist.loop.checkpoint import load_checkpoint
 from infodist.loop.hooks import TRAIN_MASK_KEY, TrainContext, TrainingHook
 from infodist.loop.policy import model_from_checkpoint
-from infodist.transforms.jump_start import GUIDE_STEP_KEY, JumpStartRollIn
+from infodist.transforms.jump_start import GUIDE_STEP_KEY, BatchedRollIn, JumpStartRollIn
 
 
 def guide_checkpoint(guide: str | None) -> Path:
@@ -46,10 +47,13 @@ class JumpStart(TrainingHook):
         path = guide_checkpoint(self.guide)
         guide = model_from_checkpoint(load_checkpoint(path)).get_policy_operator()
         guide.requires_grad_(False)
-        self.roll_in.guide = guide
+        self.roll_in.guide = guide.to(next(ctx.model.parameters()).device)
 
     def env_transforms(self) -> list[Transform]:
         return [self.roll_in]
+
+    def tensor_steps(self) -> list[BatchedRollIn]:
+        return [BatchedRollIn(self.roll_in)]
 
     def on_collected(self, batch: TensorDictBase, ctx: TrainContext) -> dict[str, float]:
         guided = batch.get(GUIDE_STEP_KEY).squeeze(-1)

@@ -10,7 +10,8 @@ key of each collected frame; the inverse pass then replaces the learner's sample
 the guide's greedy one wherever ``guide_step`` holds, before the base env steps. The
 collected ``action`` / ``action_log_prob`` of every frame stay the learner's own sample: on
 learner steps that is exactly PPO's data, guide steps are dropped from training through
-``train_mask`` (``infodist.methods.jsrl``).
+``train_mask`` (``infodist.methods.jsrl``). On the batched engine :class:`BatchedRollIn` does
+the same in the tensor loop (``infodist.loop.tensor_rollout``), with the same horizon state.
 """
 
 from __future__ import annotations
@@ -107,3 +108,47 @@ class JumpStartRollIn(Transform):
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Offline (replay-buffer) use: nothing to do, the flag is written while stepping."""
         return tensordict
+
+
+class BatchedRollIn:
+    """``JumpStartRollIn``'s roll-in as a step of the batched loop (``TensorStep``), sharing
+    the transform's guide and per-env horizon (so the hook's state and metrics are one).
+
+    Per step: :meth:`flags` marks the coming step as the guide's where ``episode_length < h``
+    (the frame's ``guide_step``), :meth:`act` executes the guide's greedy action there (the
+    collected action stays the learner's sample, as in the gym path), :meth:`observe` moves h
+    of every env whose episode ended.
+    """
+
+    def __init__(self, roll_in: JumpStartRollIn) -> None:
+        self.roll_in = roll_in
+
+    def _horizon(self, like: torch.Tensor) -> torch.Tensor:
+        r = self.roll_in
+        r.horizon = r._horizon_for(like.shape[0]).to(like.device)
+        return r.horizon
+
+    def flags(self, current: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        length = current["episode_length"].squeeze(-1)
+        return {GUIDE_STEP_KEY: (length < self._horizon(length))[:, None]}
+
+    def act(self, frame: dict[str, torch.Tensor], action: torch.Tensor) -> torch.Tensor:
+        guided = frame[GUIDE_STEP_KEY].squeeze(-1)
+        if not bool(guided.any()):
+            return action
+        if self.roll_in.guide is None:
+            raise RuntimeError("JumpStartRollIn has no guide policy; set .guide before stepping")
+        obs = frame[OBS_KEY][guided]
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            guide = self.roll_in.guide(TensorDict({OBS_KEY: obs}, [obs.shape[0]], obs.device))
+        executed = action.clone()
+        executed[guided] = guide.get("action").to(action.dtype)
+        return executed
+
+    def observe(self, out: dict[str, torch.Tensor]) -> None:
+        done = out["done"].squeeze(-1)
+        if bool(done.any()):
+            r = self.roll_in
+            r.horizon = update_horizon(
+                self._horizon(done), done, out["success"].squeeze(-1), r.max_horizon
+            )

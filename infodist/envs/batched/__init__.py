@@ -6,9 +6,11 @@ full grid), ``torchrl_env`` (the TorchRL ``EnvBase`` and the numpy array API).
 
 from infodist.envs.batched.engine import BatchedEngine, StepResult
 from infodist.envs.batched.layouts import Layouts, LayoutStream, PartitionedStream, layout_seed
+from infodist.envs.batched.torchrl_env import OFFPATH_VISITS_KEY
 
 __all__ = [
     "BatchedEngine",
+    "OFFPATH_VISITS_KEY",
     "LayoutStream",
     "Layouts",
     "PartitionedStream",

@@ -27,8 +27,9 @@ VIEW_SIZE = 7
 @dataclass
 class StepResult:
     """One batched step: the terminal/next state's observations and the transition's
-    ``reward`` (float32), ``terminated`` and ``truncated`` (bool), all ``[N]``-leading, and
-    ``reset`` (bool ``[N]``): the envs the engine reset after this step."""
+    ``reward`` (float32), ``terminated`` and ``truncated`` (bool), all ``[N]``-leading,
+    ``reset`` (bool ``[N]``): the envs the engine reset after this step, and ``agent_cell``
+    (int64 ``[N]``): the agent's flat padded cell after the step, before any reset."""
 
     observation: torch.Tensor
     full: torch.Tensor | None
@@ -36,6 +37,7 @@ class StepResult:
     terminated: torch.Tensor
     truncated: torch.Tensor
     reset: torch.Tensor
+    agent_cell: torch.Tensor
 
 
 class BatchedEngine:
@@ -68,6 +70,8 @@ class BatchedEngine:
         self.carrying = torch.zeros(n, 3, dtype=torch.uint8, device=device)
         self.carried_contents = torch.zeros(n, 3, dtype=torch.uint8, device=device)
         self.step_count = torch.zeros(n, dtype=torch.int64, device=device)
+        # each env's off-path cells (flat padded, -1 padded) when its layouts carry them
+        self.offpath: torch.Tensor | None = None
         self.rows = torch.arange(n, device=device)
         self.row_base = self.rows * self.cells_per_env
         self.view = ViewTables(view, stride, device)
@@ -91,6 +95,16 @@ class BatchedEngine:
         self.carrying[envs] = 0
         self.carried_contents[envs] = 0
         self.step_count[envs] = 0
+        if layouts.offpath is not None:
+            self._load_offpath(envs, torch.from_numpy(layouts.offpath).to(d))
+
+    def _load_offpath(self, envs: torch.Tensor, cells: torch.Tensor) -> None:
+        """Store the layouts' off-path cells (``x * H + y``) as flat padded cells."""
+        if self.offpath is None:
+            shape = (self.num_envs, cells.shape[1])
+            self.offpath = torch.full(shape, -1, dtype=torch.int64, device=self.device)
+        x, y = cells // self.height + self.pad, cells % self.height + self.pad
+        self.offpath[envs] = torch.where(cells >= 0, x * self.stride + y, -1)
 
     def reset(self, envs: torch.Tensor | None = None) -> None:
         """Reset ``envs`` (indices; all when None) to the stream's next layouts, in index order."""
@@ -186,6 +200,7 @@ class BatchedEngine:
         observation = self.observe()
         full_image = self.observe_full() if full else None
         done = terminated | truncated
+        agent_cell = self.agent_cell.clone()  # load() writes the reset envs in place
         if reset_done:
             self.reset(done.nonzero().view(-1))
-        return StepResult(observation, full_image, reward, terminated, truncated, done)
+        return StepResult(observation, full_image, reward, terminated, truncated, done, agent_cell)

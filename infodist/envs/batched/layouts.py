@@ -28,6 +28,7 @@ import gymnasium as gym
 import numpy as np
 
 from infodist.envs.batched.codes import NONE
+from infodist.envs.oracle import off_path_cells
 from infodist.envs.registry import resolve
 
 
@@ -41,27 +42,37 @@ def layout_seed(seed: int, index: int) -> int:
 class Layouts:
     """``k`` layouts: ``grid`` and ``contents`` ``[k, W, H, 3]`` uint8 indexed ``[x, y]`` as
     ``Grid.encode()`` (``contents`` holds the encoding of what a box holds, type 0 where
-    nothing), ``agent`` ``[k, 3]`` int64 ``(x, y, dir)``."""
+    nothing), ``agent`` ``[k, 3]`` int64 ``(x, y, dir)``; with ``offpath`` (a stream asked for
+    it) ``[k, W * H]`` int64: each layout's off-path cells of room 0 (``oracle.off_path_cells``)
+    as ``x * H + y``, in the oracle's order, padded with -1."""
 
     grid: np.ndarray
     contents: np.ndarray
     agent: np.ndarray
+    offpath: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.agent)
 
     @staticmethod
     def concat(parts: list[Layouts]) -> Layouts:
+        offpath = None
+        if all(p.offpath is not None for p in parts):
+            offpath = np.concatenate([p.offpath for p in parts])
         return Layouts(
             np.concatenate([p.grid for p in parts]),
             np.concatenate([p.contents for p in parts]),
             np.concatenate([p.agent for p in parts]),
+            offpath,
         )
 
     def split(self, count: int) -> tuple[Layouts, Layouts]:
-        head = Layouts(self.grid[:count], self.contents[:count], self.agent[:count])
-        tail = Layouts(self.grid[count:], self.contents[count:], self.agent[count:])
-        return head, tail
+        cut = [(a[:count], a[count:]) for a in (self.grid, self.contents, self.agent)]
+        head, tail = [a for a, _ in cut], [b for _, b in cut]
+        if self.offpath is not None:
+            head.append(self.offpath[:count])
+            tail.append(self.offpath[count:])
+        return Layouts(*head), Layouts(*tail)
 
 
 def encode_layout(env: gym.Env) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -84,27 +95,41 @@ def layout_env(name: str) -> gym.Env:
     return gym.make(resolve(name).gym_id).unwrapped
 
 
-def generate_seeds(env: gym.Env, seeds: list[int]) -> Layouts:
-    """The layouts ``env.reset(seed=s)`` draws, one per seed."""
-    grids, contents, agents = [], [], []
+def encode_off_path(env: gym.Env) -> np.ndarray:
+    """``oracle.off_path_cells`` of a reset gym env as ``x * H + y``, padded to ``W * H`` with
+    -1 (the off-path visit counter's candidates, drawn once per episode)."""
+    u = env.unwrapped
+    cells = np.full(u.width * u.height, -1, dtype=np.int64)
+    found = [x * u.height + y for x, y in off_path_cells(env)]
+    cells[: len(found)] = found
+    return cells
+
+
+def generate_seeds(env: gym.Env, seeds: list[int], offpath: bool = False) -> Layouts:
+    """The layouts ``env.reset(seed=s)`` draws, one per seed (``offpath``: with their off-path
+    cells, which cost the oracle's search per layout)."""
+    grids, contents, agents, off = [], [], [], []
     for seed in seeds:
         env.reset(seed=seed)
         grid, content, agent = encode_layout(env)
         grids.append(grid)
         contents.append(content)
         agents.append(agent)
-    return Layouts(np.stack(grids), np.stack(contents), np.stack(agents))
+        if offpath:
+            off.append(encode_off_path(env))
+    return Layouts(
+        np.stack(grids), np.stack(contents), np.stack(agents), np.stack(off) if offpath else None
+    )
 
 
 _WORKER_ENVS: dict[str, gym.Env] = {}
 
 
-def generate_chunk(name: str, seed: int, start: int, count: int) -> Layouts:
+def generate_chunk(name: str, seed: int, start: int, count: int, offpath: bool = False) -> Layouts:
     """Layouts ``start .. start + count - 1`` of the stream ``seed`` (a worker's job)."""
     if name not in _WORKER_ENVS:
         _WORKER_ENVS[name] = layout_env(name)
-    seeds = [layout_seed(seed, k) for k in range(start, start + count)]
-    return generate_seeds(_WORKER_ENVS[name], seeds)
+    return generate_chunk_with(_WORKER_ENVS[name], seed, start, count, offpath)
 
 
 class LayoutStream:
@@ -113,13 +138,21 @@ class LayoutStream:
     ``workers=0`` generates on demand in this process, ``chunk`` layouts at a time;
     ``workers > 0`` keeps ``ahead`` chunks in flight in that many worker processes, so layouts
     are ready before a step asks for them. Either way :meth:`take` returns the same layouts.
+    ``offpath`` adds each layout's off-path cells (:class:`Layouts`).
     """
 
     def __init__(
-        self, name: str, seed: int = 0, workers: int = 0, chunk: int = 64, ahead: int = 4
+        self,
+        name: str,
+        seed: int = 0,
+        workers: int = 0,
+        chunk: int = 64,
+        ahead: int = 4,
+        offpath: bool = False,
     ) -> None:
         self.name = name
         self.seed = seed
+        self.offpath = offpath
         self.chunk = chunk
         self.ahead = max(ahead, workers)
         env = layout_env(name)
@@ -138,11 +171,13 @@ class LayoutStream:
     def _request(self) -> None:
         start, self._next_chunk = self._next_chunk, self._next_chunk + self.chunk
         if self._pool is None:
-            layouts = generate_chunk_with(self._env, self.seed, start, self.chunk)
+            layouts = generate_chunk_with(self._env, self.seed, start, self.chunk, self.offpath)
             self._push(layouts)
         else:
             self._futures.append(
-                self._pool.submit(generate_chunk, self.name, self.seed, start, self.chunk)
+                self._pool.submit(
+                    generate_chunk, self.name, self.seed, start, self.chunk, self.offpath
+                )
             )
 
     def _push(self, layouts: Layouts) -> None:
@@ -204,9 +239,12 @@ class LayoutStream:
             self._pool = None
 
 
-def generate_chunk_with(env: gym.Env, seed: int, start: int, count: int) -> Layouts:
+def generate_chunk_with(
+    env: gym.Env, seed: int, start: int, count: int, offpath: bool = False
+) -> Layouts:
     """:func:`generate_chunk` with a given env (the in-process path)."""
-    return generate_seeds(env, [layout_seed(seed, k) for k in range(start, start + count)])
+    seeds = [layout_seed(seed, k) for k in range(start, start + count)]
+    return generate_seeds(env, seeds, offpath)
 
 
 class PartitionedStream:
@@ -215,8 +253,11 @@ class PartitionedStream:
     of ``n`` envs draws from its stream: so a run stepped inside a population gets the
     layouts it gets alone."""
 
-    def __init__(self, name: str, seeds: list[int], envs_per_stream: int) -> None:
-        self.streams = [LayoutStream(name, seed) for seed in seeds]
+    def __init__(
+        self, name: str, seeds: list[int], envs_per_stream: int, offpath: bool = False
+    ) -> None:
+        self.offpath = offpath
+        self.streams = [LayoutStream(name, seed, offpath=offpath) for seed in seeds]
         self.envs_per_stream = envs_per_stream
         first = self.streams[0]
         self.width, self.height, self.max_steps = first.width, first.height, first.max_steps

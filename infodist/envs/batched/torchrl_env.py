@@ -2,8 +2,10 @@
 
 Keys and shapes are ``MiniGridVecEnv``'s (``infodist.envs.vector_env``): ``observation``
 (the 7x7x3 view, or with ``full_obs`` the 13x13x3 grid), ``success``, ``episode_return``,
-``episode_length``, optionally ``full_grid``; in ``next`` also ``reward``, ``done``,
-``terminated`` and ``truncated``, every flag and scalar ``[N, 1]``.
+``episode_length``, optionally ``full_grid`` and ``offpath_visits`` (the gym
+``OffPathVisitCounter``'s running count: each episode draws one off-path cell of room 0 and
+counts the agent's visits to it); in ``next`` also ``reward``, ``done``, ``terminated`` and
+``truncated``, every flag and scalar ``[N, 1]``.
 
 **Resets.** The engine resets an env inside the step that ends its episode (as EnvPool and
 Brax-style envs do), so ``next`` holds the terminal observation and the fresh one is ready
@@ -28,6 +30,9 @@ from infodist.envs.batched.engine import BatchedEngine
 from infodist.envs.batched.layouts import LayoutStream, PartitionedStream
 from infodist.envs.vector_env import FULL_GRID_KEY
 
+#: Key of the running off-path visit count (``offpath_visits=True``; the gym wrapper's info key).
+OFFPATH_VISITS_KEY = "offpath_visits"
+
 
 class BatchedMiniGridEnv(EnvBase):
     """``num_envs`` envs of task ``env_name`` with batch size ``[num_envs]`` on ``device``.
@@ -35,6 +40,8 @@ class BatchedMiniGridEnv(EnvBase):
     ``layout_workers > 0`` generates layouts ahead of time in that many processes
     (:class:`~infodist.envs.batched.layouts.LayoutStream`); the layouts are the same.
     ``layouts`` passes the stream in (a population's ``PartitionedStream``: one per run).
+    ``offpath_visits`` counts visits to one off-path cell per episode (module docstring); the
+    cells are drawn from a generator seeded with ``seed``.
     """
 
     _batch_locked = True
@@ -49,6 +56,7 @@ class BatchedMiniGridEnv(EnvBase):
         full_grid: bool = False,
         layout_workers: int = 0,
         layouts: LayoutStream | PartitionedStream | None = None,
+        offpath_visits: bool = False,
     ) -> None:
         super().__init__(batch_size=torch.Size([num_envs]), device=torch.device(device))
         self.env_name = env_name
@@ -56,12 +64,19 @@ class BatchedMiniGridEnv(EnvBase):
         self.full_obs = full_obs
         self.full_grid = full_grid
         self.layout_workers = layout_workers
+        self.offpath_visits = offpath_visits
         if layouts is None:
-            layouts = LayoutStream(env_name, seed, workers=layout_workers)
+            layouts = LayoutStream(env_name, seed, workers=layout_workers, offpath=offpath_visits)
+        elif offpath_visits and not layouts.offpath:
+            raise ValueError("offpath_visits needs a layout stream made with offpath=True")
         self.engine = BatchedEngine(layouts, num_envs, self.device)
         d = self.device
         self._return = torch.zeros(n, dtype=torch.float32, device=d)
         self._length = torch.zeros(n, dtype=torch.int64, device=d)
+        self._visits = torch.zeros(n, dtype=torch.int64, device=d)
+        self._visit_cell = torch.full((n,), -1, dtype=torch.int64, device=d)
+        self._cell_draws = torch.Generator(device=d)
+        self._cell_draws.manual_seed(int(seed))
         self._fresh = torch.zeros(n, dtype=torch.bool, device=d)  # reset by the last step
         self._current: dict[str, torch.Tensor] = {}
         grid_shape = (self.engine.width, self.engine.height, 3)
@@ -75,6 +90,10 @@ class BatchedMiniGridEnv(EnvBase):
             shape=shape,
             device=d,
         )
+        if offpath_visits:
+            self.observation_spec[OFFPATH_VISITS_KEY] = Unbounded(
+                shape=shape + (1,), dtype=torch.int64, device=d
+            )
         if full_grid:
             self.observation_spec[FULL_GRID_KEY] = Bounded(
                 0, 255, shape=shape + grid_shape, dtype=torch.uint8, device=d
@@ -93,10 +112,12 @@ class BatchedMiniGridEnv(EnvBase):
     # -- EnvBase API -------------------------------------------------------------------------
     def _set_seed(self, seed: int | None) -> None:
         """A new layout stream from ``seed``; the next reset starts it (layouts 0..N-1)."""
+        seed = 0 if seed is None else seed
         self.engine.layouts.close()
         self.engine.layouts = LayoutStream(
-            self.env_name, 0 if seed is None else seed, workers=self.layout_workers
+            self.env_name, seed, workers=self.layout_workers, offpath=self.offpath_visits
         )
+        self._cell_draws.manual_seed(int(seed))
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         mask = None
@@ -112,6 +133,7 @@ class BatchedMiniGridEnv(EnvBase):
     @property
     def observation_keys(self) -> tuple[str, ...]:
         keys = ("observation", "success", "episode_return", "episode_length")
+        keys = (*keys, OFFPATH_VISITS_KEY) if self.offpath_visits else keys
         return (*keys, FULL_GRID_KEY) if self.full_grid else keys
 
     def _observations(self, envs: torch.Tensor | None, full: torch.Tensor | None = None):
@@ -125,11 +147,27 @@ class BatchedMiniGridEnv(EnvBase):
         return out
 
     def _stats(self, success: torch.Tensor) -> dict[str, torch.Tensor]:
-        return {
+        stats = {
             "success": success[:, None],
             "episode_return": self._return[:, None].clone(),
             "episode_length": self._length[:, None].clone(),
         }
+        if self.offpath_visits:
+            stats[OFFPATH_VISITS_KEY] = self._visits[:, None].clone()
+        return stats
+
+    def _draw_visit_cells(self, envs: torch.Tensor) -> None:
+        """A new episode in ``envs``: one of its layout's off-path cells each, uniformly (-1
+        where the layout has none), and no visits yet."""
+        if not self.offpath_visits:
+            return
+        cells = self.engine.offpath[envs]
+        count = (cells >= 0).sum(1)
+        u = torch.rand(len(envs), generator=self._cell_draws, device=self.device)
+        pick = (u * count).long().clamp(max=(count - 1).clamp(min=0))
+        chosen = cells.gather(1, pick[:, None]).squeeze(1)
+        self._visit_cell[envs] = torch.where(count > 0, chosen, -1)
+        self._visits[envs] = 0
 
     def reset_tensors(self, mask: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """Reset all envs, or those where ``mask`` holds (see the module's note on resets);
@@ -139,6 +177,7 @@ class BatchedMiniGridEnv(EnvBase):
             self._fresh.zero_()
             self._return.zero_()
             self._length.zero_()
+            self._draw_visit_cells(self.engine.rows)
             none = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
             self._current = {**self._observations(None), **self._stats(none)}
             return dict(self._current)
@@ -157,12 +196,15 @@ class BatchedMiniGridEnv(EnvBase):
         their fresh observations, statistics zeroed (a copy; ``current`` is handed out)."""
         self._return[envs] = 0.0
         self._length[envs] = 0
+        self._draw_visit_cells(envs)
         current = {key: value.clone() for key, value in current.items()}
         for key, value in self._observations(envs).items():
             current[key][envs] = value
         current["success"][envs] = False
         current["episode_return"][envs] = 0.0
         current["episode_length"][envs] = 0
+        if self.offpath_visits:
+            current[OFFPATH_VISITS_KEY][envs] = 0
         return current
 
     def step_tensors(self, actions: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -172,6 +214,8 @@ class BatchedMiniGridEnv(EnvBase):
         result = engine.step(actions, full=self.full_obs or self.full_grid)
         self._return += result.reward
         self._length += 1
+        if self.offpath_visits:
+            self._visits += result.agent_cell == self._visit_cell
         success = result.terminated & (result.reward > 0)
         view = result.full if self.full_obs else result.observation
         out = {"observation": view, **self._stats(success)}
@@ -217,5 +261,5 @@ def make_batched_env(
 ) -> BatchedMiniGridEnv:
     """``num_envs`` envs of task ``name`` (config name or gym id) stepped at once on
     ``device``: a TorchRL env with batch size ``[num_envs]`` (:class:`BatchedMiniGridEnv`;
-    ``kwargs``: ``full_obs``, ``full_grid``, ``layout_workers``)."""
+    ``kwargs``: ``full_obs``, ``full_grid``, ``layout_workers``, ``offpath_visits``)."""
     return BatchedMiniGridEnv(name, num_envs, seed=seed, device=device, **kwargs)
