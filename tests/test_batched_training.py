@@ -141,3 +141,16 @@ def test_batched_evaluation_scores_what_the_gym_evaluation_scores(make_cfg, teac
     assert evaluate_greedy_batched(hashed_tensor, name, 60, seed=3, device=DEVICE) == gym
     if name == "multiroom_n1":
         assert 0 < gym["success_rate"] < 1, gym
+
+
+def test_a_batched_runs_ceiling_is_timed_on_the_engine(make_cfg, monkeypatch):
+    """raw_env_fps of a batched run is the engine's random-action rate, not a gym twin's."""
+    from infodist.loop import run_io
+
+    def no_gym(*args, **kwargs):
+        raise AssertionError("a batched run timed a gym vector env")
+
+    monkeypatch.setattr(run_io, "make_gym_vector_env", no_gym)
+    assert run_io.raw_env_rate(make_cfg(BATCHED, "raw_fps_frames=512")) > 0
+    with pytest.raises(AssertionError, match="gym vector env"):
+        run_io.raw_env_rate(make_cfg("raw_fps_frames=512"))

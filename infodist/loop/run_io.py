@@ -12,6 +12,8 @@ from typing import Any
 from omegaconf import DictConfig
 from tensordict import TensorDictBase
 
+from infodist.envs import make_batched_env
+from infodist.envs.batched.torchrl_env import random_action_rate as batched_random_action_rate
 from infodist.envs.vector_env import make_gym_vector_env, random_action_rate
 from infodist.loop.metrics import ExperimentLogger
 from infodist.runs.files import SUMMARY_NAME, atomic_write_text
@@ -41,13 +43,22 @@ def batch_metrics(batch: TensorDictBase) -> dict[str, float]:
 
 
 def raw_env_rate(cfg: DictConfig) -> float | None:
-    """Random-action steps/s of a twin of the training vector env: this run's ceiling.
+    """Random-action steps/s of a twin of the training vector env (or batched engine): this
+    run's ceiling.
 
     Its own env instance and numpy RNG, so training is unaffected; ``raw_fps_frames=0``
     skips it.
     """
     if not cfg.raw_fps_frames:
         return None
+    if cfg.env.get("backend", "gym") == "batched":
+        env = make_batched_env(
+            cfg.env.name, cfg.num_envs, device=cfg.device, full_obs=cfg.env.full_obs
+        )
+        try:
+            return batched_random_action_rate(env, cfg.raw_fps_frames)
+        finally:
+            env.close()
     vec = make_gym_vector_env(
         cfg.env.name, cfg.num_envs, cfg.num_workers, cfg.env.full_obs, pipeline=cfg.pipeline
     )

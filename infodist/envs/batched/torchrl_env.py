@@ -19,6 +19,8 @@ episode.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -250,6 +252,23 @@ class BatchedMiniGridEnv(EnvBase):
     def close(self, *, raise_if_closed: bool = True) -> None:
         self.engine.layouts.close()
         super().close(raise_if_closed=raise_if_closed)
+
+
+def random_action_rate(env: BatchedMiniGridEnv, frames: int, seed: int = 0) -> float:
+    """Env steps/s of ``env`` under uniform random actions, layout generation included (a
+    run's engine generates its layouts in the step): the ceiling of a loop over it."""
+    g = torch.Generator(device=env.device)
+    g.manual_seed(seed)
+    env.reset_tensors()
+    steps, start = 0, time.perf_counter()
+    while steps < frames:
+        actions = torch.randint(0, NUM_ACTIONS, (env.num_envs,), generator=g, device=env.device)
+        out = env.step_tensors(actions)
+        env.reset_tensors(out["done"][:, 0])
+        steps += env.num_envs
+    if env.device.type == "cuda":
+        torch.cuda.synchronize(env.device)
+    return steps / (time.perf_counter() - start)
 
 
 def _numpy(tensors: dict[str, torch.Tensor]) -> dict[str, np.ndarray]:
