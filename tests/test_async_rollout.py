@@ -18,6 +18,7 @@ from tests.conftest import ONE_ROOM
 ENV = {"env_name": "multiroom_n2", "num_envs": 4, "full_obs": False, "seed": 3, "full_grid": False}
 STEPS = 16
 WORKER_SEED = 11
+GYM = "env.backend=gym"  # async collection runs the gym envs in a worker
 
 
 def perturb(model, scale: float) -> None:
@@ -77,7 +78,7 @@ def test_a_worker_failure_is_raised_with_its_traceback():
 
 
 def test_hooks_acting_inside_the_env_refuse_async_collection(make_cfg):
-    cfg = make_cfg("analysis.visitation=true", "async_collection=true", "total_frames=256")
+    cfg = make_cfg(GYM, "analysis.visitation=true", "async_collection=true", "total_frames=256")
     with pytest.raises(ConfigError, match="cannot run method=sparse: VisitationHook acts inside"):
         Trainer(cfg).train()
 
@@ -92,9 +93,11 @@ def rows(run_dir) -> list[dict]:
 
 def test_async_training_learns_a_one_room_task_and_is_deterministic(make_cfg, tmp_path):
     """Same seed, same numbers; and the lagged policy still learns the 1-room task."""
-    first = Trainer(make_cfg(*ONE_ROOM, "async_collection=true", run_dir=tmp_path / "a")).train()
+    first = Trainer(
+        make_cfg(GYM, *ONE_ROOM, "async_collection=true", run_dir=tmp_path / "a")
+    ).train()
     assert first["final_success"] >= 0.6
-    short = (*ONE_ROOM[:-2], "total_frames=1536", "eval.episodes=20", "async_collection=true")
+    short = (GYM, *ONE_ROOM[:-2], "total_frames=1536", "eval.episodes=20", "async_collection=true")
     Trainer(make_cfg(*short, run_dir=tmp_path / "b")).train()
     Trainer(make_cfg(*short, run_dir=tmp_path / "c")).train()
     assert rows(tmp_path / "b") == rows(tmp_path / "c")

@@ -40,22 +40,28 @@ def test_hyper_parameters_override_from_command_line():
         ("num_envs=0", "num_envs=0"),
         ("gamma=1.5", "gamma=1.5"),
         ("lr=-1", "lr=-1"),
-        ("num_workers=17", "at most num_envs=16"),
+        ("env.backend=gym num_workers=17", "at most num_envs=16"),
     ],
 )
 def test_range_errors_name_the_value_and_the_range(override, needle):
-    cfg = compose([override, "run_dir=/tmp/x"])
+    cfg = compose([*override.split(), "run_dir=/tmp/x"])
     with pytest.raises(ConfigError, match="must be") as info:
         validate(cfg)
     assert needle in str(info.value)
 
 
 def test_pipeline_needs_two_envs_per_worker_shard():
-    cfg = compose(["num_envs=4", "num_workers=3", "pipeline=true", "run_dir=/tmp/x"])
+    cfg = compose(
+        ["env.backend=gym", "num_envs=4", "num_workers=3", "pipeline=true", "run_dir=/tmp/x"]
+    )
     with pytest.raises(ConfigError, match="num_workers=3") as info:
         validate(cfg)
     assert "at most num_envs=4 / 2 with pipeline=true" in str(info.value)
-    validate(compose(["num_envs=4", "num_workers=2", "pipeline=true", "run_dir=/tmp/x"]))
+    validate(
+        compose(
+            ["env.backend=gym", "num_envs=4", "num_workers=2", "pipeline=true", "run_dir=/tmp/x"]
+        )
+    )
 
 
 @pytest.mark.parametrize(

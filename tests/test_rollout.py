@@ -14,6 +14,7 @@ def collect(
     make_cfg, fast: bool, batches: int = 3, workers: int = 1, envs: int = 6, pipeline=False
 ):
     cfg = make_cfg(
+        "env.backend=gym",  # the gym backend's collection paths
         f"fast_rollout={str(fast).lower()}",
         f"num_envs={envs}",
         "num_steps=40",
@@ -135,7 +136,7 @@ def test_fast_path_keeps_the_learning_curve(make_cfg, tmp_path, variant):
     shape = [o for o in variant if o.startswith(("num_envs", "num_steps"))]
     for name, overrides in (("default", shape), ("variant", list(variant))):
         run_dir = tmp_path / name
-        cfg = make_cfg(*overrides, "total_frames=512", run_dir=run_dir)
+        cfg = make_cfg("env.backend=gym", *overrides, "total_frames=512", run_dir=run_dir)
         Trainer(cfg).train()
         text = (run_dir / "metrics.csv").read_text().splitlines()
         header = text[0].split(",")
