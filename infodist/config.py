@@ -60,7 +60,11 @@ class CurriculumConfig:
     # Replicate r draws its source seeds r*source_seeds .. (r+1)*source_seeds - 1 (teachers and
     # guides are seeded by their source seed): independent best-of-n selections of one method
     replicate: int = 0
-    source_frames: int = 200_000  # budget of each source run
+    source_frames: int = 200_000  # budget of each source run (a method's source_frames wins)
+    # env.backend of the source stages (and their teachers); null = the job's env.backend.
+    # The source analyses and JSRL's roll-in run only on the gym envs, so a study that
+    # transfers on the batched engine keeps its sources on gym (results/study2/PLAN.md)
+    source_backend: str | None = None
     transfer_frames: int = 300_000  # budget of the transfer run on a target not in the next
     # per-target budgets that replace transfer_frames, e.g. {multiroom_key: 1000000}
     transfer_budgets: dict[str, int] = field(default_factory=dict)
@@ -180,6 +184,20 @@ def check_device(value: str) -> None:
         )
 
 
+def check_method_source_frames(value: Any) -> None:
+    """A method's own source budget (``method.source_frames``, e.g. sparse_matched's) is
+    null (the curriculum's) or a positive integer; the method node is untyped (``Any``), so
+    Hydra lets ``abc`` or ``1.5`` through and this is the only check."""
+    ok = value is None or (isinstance(value, int) and not isinstance(value, bool) and value > 0)
+    _require(
+        ok,
+        "method.source_frames",
+        value,
+        "a positive integer (env frames of the method's source stage; null: "
+        "curriculum.source_frames)",
+    )
+
+
 def validate(cfg: DictConfig) -> None:
     """Range checks that the type schema cannot express."""
     progress_mode(cfg.progress)
@@ -241,6 +259,14 @@ def validate(cfg: DictConfig) -> None:
         _require(
             cfg.curriculum[key] > 0, f"curriculum.{key}", cfg.curriculum[key], "a positive integer"
         )
+    source_backend = cfg.curriculum.get("source_backend")
+    _require(
+        source_backend is None or source_backend in ENV_BACKENDS,
+        "curriculum.source_backend",
+        source_backend,
+        f"null (the job's env.backend) or one of {', '.join(ENV_BACKENDS)}",
+    )
+    check_method_source_frames(cfg.method.get("source_frames"))
     _require(
         cfg.analysis.feature_rank_every >= 0,
         "analysis.feature_rank_every",

@@ -34,6 +34,7 @@ METHODS = (
     "random",
     "dense",
     "infodist_paper",
+    "sparse_matched",
 )
 TARGETS = (
     "multiroom_key",

@@ -15,6 +15,7 @@ ENVS = sorted(p.stem for p in (CONF_DIR / "env").glob("*.yaml"))
 
 def test_config_groups_cover_the_suite():
     assert "sparse" in METHODS
+    assert "sparse_matched" in METHODS, "study2's matched-frames baseline composes on every env"
     assert set(ENVS) == {*ENV_NAMES, "multiroom_n1"}
 
 
@@ -41,6 +42,7 @@ def test_hyper_parameters_override_from_command_line():
         ("gamma=1.5", "gamma=1.5"),
         ("lr=-1", "lr=-1"),
         ("num_workers=17", "at most num_envs=16"),
+        ("curriculum.source_backend=cuda", "curriculum.source_backend='cuda'"),
     ],
 )
 def test_range_errors_name_the_value_and_the_range(override, needle):
@@ -48,6 +50,16 @@ def test_range_errors_name_the_value_and_the_range(override, needle):
     with pytest.raises(ConfigError, match="must be") as info:
         validate(cfg)
     assert needle in str(info.value)
+
+
+@pytest.mark.parametrize("value", ["-5", "0", "abc", "1.5", "true"])
+def test_a_bad_method_source_budget_is_a_config_error(value):
+    """method.source_frames is untyped (the method node is ``Any``): validate is its check."""
+    cfg = compose(["method=sparse_matched", f"method.source_frames={value}", "run_dir=/tmp/x"])
+    with pytest.raises(ConfigError, match="method.source_frames=") as info:
+        validate(cfg)
+    assert "must be a positive integer" in str(info.value)
+    validate(compose(["method=sparse_matched", "method.source_frames=null", "run_dir=/tmp/x"]))
 
 
 def test_pipeline_needs_two_envs_per_worker_shard():

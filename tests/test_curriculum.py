@@ -8,14 +8,20 @@ import json
 import pytest
 from omegaconf import OmegaConf
 
+from infodist.config import compose
 from infodist.errors import InfodistError
 from infodist.loop.checkpoint import load_checkpoint
 from infodist.loop.evaluation import evaluate_greedy
 from infodist.loop.policy import load_policy
 from infodist.loop.trainer import Trainer
-from infodist.runs.files import CHECKPOINT_NAME
+from infodist.runs.files import CHECKPOINT_NAME, read_summary
 from infodist.stages.cache import cached_stage
-from infodist.stages.curriculum import best_source, run_curriculum, source_config
+from infodist.stages.curriculum import (
+    best_source,
+    run_curriculum,
+    source_config,
+    transfer_config,
+)
 from tests.conftest import run_module
 
 CURRICULUM = (
@@ -222,3 +228,52 @@ def test_a_source_stage_is_the_method_on_the_source_env_with_the_curriculum_anal
     assert (source.seed, source.total_frames, source.method.name) == (2, 4096, "explore")
     assert source.analysis.visitation is analysis
     assert source.analysis.feature_rank_every == (1024 if analysis else 0)
+
+
+def test_a_methods_own_source_budget_replaces_the_curriculums(make_cfg, tmp_path):
+    """sparse_matched's source stage trains method.source_frames (InfODist's total env
+    frames), every other method curriculum.source_frames: 512 against 256 here, trained."""
+    cache = f"cache_dir={tmp_path / 'cache'}"
+    plain = make_cfg("method=sparse", "env=multiroom_key", cache, *CURRICULUM)
+    matched = make_cfg(
+        "method=sparse_matched", "env=multiroom_key", cache, *CURRICULUM, "method.source_frames=512"
+    )
+    assert source_config(plain, 0).total_frames == 256
+    stage = source_config(matched, 0)
+    assert (stage.total_frames, stage.method.name, stage.env.name) == (
+        512,
+        "sparse_matched",
+        "multiroom_n2",
+    )
+    assert read_summary(cached_stage(stage, "sources"))["frames"] == 512
+    assert transfer_config(matched, None).total_frames == transfer_config(plain, None).total_frames
+
+
+def test_sparse_matched_defaults_to_infodists_total_env_frames():
+    """Student + teacher (both rounded up to whole 2,048-frame batches) + ~25k demonstration
+    frames (scripts/demo_frames.py: 24,985 and 25,860 on seeds 0 and 1), whole batches."""
+    batch = 2048
+
+    def trained(frames: int) -> int:
+        return -(-frames // batch) * batch
+
+    infodist = compose(["method=infodist", "env=multiroom_key", "run_dir=/tmp/unused"])
+    matched = compose(["method=sparse_matched", "env=multiroom_key", "run_dir=/tmp/unused"])
+    spent = (
+        trained(source_config(infodist, 0).total_frames)
+        + trained(infodist.method.teacher_frames)
+        + 25_000
+    )
+    budget = source_config(matched, 0).total_frames
+    assert budget % batch == 0 and abs(budget - spent) <= 0.005 * spent
+    assert matched.method.loss == compose(["method=sparse", "run_dir=/tmp/u"]).method.loss
+
+
+def test_sources_may_train_on_another_backend_than_the_transfer(make_cfg):
+    """curriculum.source_backend=gym keeps the source stages (their analyses, JSRL's roll-in:
+    gym only) on gym while the transfer runs on the batched engine; null follows the job."""
+    split = make_cfg("env=multiroom_key", "env.backend=batched", "curriculum.source_backend=gym")
+    assert source_config(split, 0).env.backend == "gym"
+    assert transfer_config(split, None).env.backend == "batched"
+    same = make_cfg("env=multiroom_key", "env.backend=batched")
+    assert source_config(same, 0).env.backend == "batched"

@@ -9,7 +9,8 @@
 source: multiroom_n2
 source_seeds: 3
 replicate: 0  # replicate r: source seeds r*source_seeds .. (r+1)*source_seeds - 1
-source_frames: 200000
+source_frames: 200000  # a method may set its own (method.source_frames: sparse_matched)
+source_backend: null   # env.backend of the source stages; null = the job's
 transfer_frames: 300000
 eval_every: 25000
 eval_episodes: 100

@@ -27,12 +27,26 @@ from infodist.runs.files import CHECKPOINT_NAME, SOURCES_NAME, SUMMARY_NAME, ato
 from infodist.stages.cache import CONF_DIR, cached_stage, prepare, stage_dir, with_method
 
 
+def source_frames(cfg: DictConfig) -> int:
+    """The source stage's budget: the method's own ``source_frames`` when it sets one (a
+    baseline given another method's total env frames: sparse_matched), else the
+    curriculum's."""
+    own = cfg.method.get("source_frames")
+    return int(cfg.curriculum.source_frames if own is None else own)
+
+
+def source_backend(cfg: DictConfig) -> str:
+    """``curriculum.source_backend``, or the job's own ``env.backend`` when it is null."""
+    chosen = cfg.curriculum.get("source_backend")
+    return str(chosen) if chosen is not None else cfg.env.get("backend", "gym")
+
+
 def source_config(cfg: DictConfig, seed: int) -> DictConfig:
     """Method M on the source env with ``seed``: the cacheable source stage."""
     env = OmegaConf.load(CONF_DIR / "env" / f"{cfg.curriculum.source}.yaml")
     env.full_obs = cfg.env.full_obs
-    env.backend = cfg.env.get("backend", "gym")
-    source = OmegaConf.merge(cfg, {"seed": seed, "total_frames": cfg.curriculum.source_frames})
+    env.backend = source_backend(cfg)
+    source = OmegaConf.merge(cfg, {"seed": seed, "total_frames": source_frames(cfg)})
     OmegaConf.update(source, "env", env, merge=False)
     if cfg.curriculum.source_analysis:
         OmegaConf.update(source, "analysis.visitation", True)
