@@ -7,7 +7,7 @@ TORCH_SPEC ?= torch==2.13.0
 STAMP := $(VENV)/.installed
 ARGS ?=
 
-.PHONY: setup train test test-slow lint bench reproduce-small mutation clean
+.PHONY: setup train test test-slow lint bench reproduce-small study2 study2-pilot mutation clean
 
 setup: $(STAMP)
 
@@ -43,6 +43,18 @@ bench: $(STAMP)
 ## The study at reduced budgets (hours on 2 cores; resumable): results/paper-small/.
 reproduce-small: $(STAMP)
 	PY=$(PY) bash scripts/reproduce_small.sh
+
+## study2 (results/study2/PLAN.md): every run of the plan from a worktree of its pinned
+## STUDY2_REV (.study2/code), on its BACKEND, then the export and the report; resumable
+## (rerun to continue), STUDY2_HOURS=2.5 stops between steps before the sitting's end.
+## Refuses to start while PLAN.md's STUDY2_REV or BACKEND, or the lava budgets, are TBD.
+study2: $(STAMP)
+	$(PY) -m scripts.study2
+
+## study2's pilot (PLAN.md, "Budgets"; not study data): explore on lava and n3_lava for
+## 1.2M frames, 3 seeds, then the budget rule; BACKEND=gym|batched, resumable.
+study2-pilot: $(STAMP)
+	PY=$(PY) BACKEND=$(BACKEND) bash scripts/study2_pilot.sh
 
 ## Mutation testing (mutmut) of the formula and study-logic modules in pyproject's
 ## [tool.mutmut]; ~1 h on 2 cores, resumable; not part of CI. Score: docs/testing.md.
