@@ -15,7 +15,7 @@ BACKEND=${BACKEND:?set BACKEND=gym or BACKEND=batched: the backend the study run
 FRAMES=${PILOT_FRAMES:-1200000}
 RUNS=${PILOT_RUNS:-runs/study2_pilot}
 "$PY" -m infodist.train -m hydra/launcher=population hydra.launcher.n_jobs=2 \
-  hydra.launcher.size=3 stage=all curriculum.replicate=99 curriculum.source_backend=gym \
+  hydra.launcher.size=3 stage=all curriculum.replicate=99 curriculum.source_backend="${SOURCE_BACKEND:-$BACKEND}" \
   env=multiroom_lava,multiroom_n3_lava method=explore seed=297,298,299 \
   env.backend="$BACKEND" curriculum.transfer_budgets.multiroom_lava="$FRAMES" \
   curriculum.transfer_budgets.multiroom_n3_lava="$FRAMES" cache_dir="$RUNS/cache" \
