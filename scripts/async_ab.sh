@@ -10,7 +10,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 SOURCE=${SOURCE:?set SOURCE to the best sparse source checkpoint of the study}
-"$PY" -m infodist.train -m env=multiroom_n2 method=sparse seed=0,1,2 \
+"$PY" -m infodist.train -m env=multiroom_n2 env.backend=gym method=sparse seed=0,1,2 \
   async_collection=false,true total_frames=200000 eval.every_frames=25000 eval.episodes=100 \
   progress=false hydra.sweep.dir=runs/async_ab/m1
 # The study's transfer settings (infodist.stages.curriculum.transfer_config) spelled out on a
@@ -18,7 +18,7 @@ SOURCE=${SOURCE:?set SOURCE to the best sparse source checkpoint of the study}
 # field moved every stage key, so a curriculum job would have retrained the sources; curriculum
 # overrides never entered the key, and since infodist.runs.keys.ADDED_FIELDS the study's cache
 # matches again, but the one-stage form keeps the runs already made.)
-"$PY" -m infodist.train -m seed=0,1,2 env=multiroom_n3,multiroom_ball method=sparse \
+"$PY" -m infodist.train -m seed=0,1,2 env=multiroom_n3,multiroom_ball env.backend=gym method=sparse \
   async_collection=true 'curriculum.source=${env.name}' init_from="$SOURCE" \
   normalize_advantage=true total_frames=100000 eval.every_frames=25000 eval.episodes=100 \
   eval.at_start=true progress=false hydra.sweep.dir=runs/async_ab/transfer

@@ -7,6 +7,8 @@
 # Every job trains in two sittings (FRAMES/2, then resumed to FRAMES), so the resume path is
 # compared too; a 3-seed sparse sweep through hydra/launcher=population adds a population.
 # A revision whose runs already exist is not retrained (delete its worktree to redo it).
+# OLD_EXTRA / NEW_EXTRA: overrides added at one revision only, e.g. NEW_EXTRA=env.backend=gym
+# to compare a revision from before the batched default (issue 27) with the gym backend.
 set -euo pipefail
 old=$(git rev-parse --short "$1"); new=$(git rev-parse --short "$2")
 frames=${3:-40960}; teacher=${4:-200000}
@@ -19,20 +21,22 @@ names=()
 for job in "${jobs[@]}"; do name=${job%% *}; names+=("${name#method=}"); done
 for rev in "$old" "$new"; do
   dir=$base/$rev
+  extra=${OLD_EXTRA:-}; [[ $rev == "$new" ]] && extra=${NEW_EXTRA:-}
   [[ -d $dir ]] || git worktree add -q --detach "$dir" "$rev"
   for i in "${!jobs[@]}"; do
     job=${jobs[$i]}; name=${names[$i]}
     [[ -f $dir/runs/compare/$name/summary.json ]] && continue
     for budget in "$half" "$frames"; do
       # shellcheck disable=SC2086
-      (cd "$dir" && $PY -m infodist.train $job seed=0 total_frames="$budget" progress=false \
+      (cd "$dir" && $PY -m infodist.train $job $extra seed=0 total_frames="$budget" progress=false \
         hydra.run.dir="runs/compare/$name" >> "runs-$name.log" 2>&1) \
         || { echo "failed: $rev $job (see $dir/runs-$name.log)"; exit 1; }
     done
   done
   if [[ ! -f $dir/runs/compare/population/sparse/multiroom_n2/default/seed2/summary.json ]]; then
+    # shellcheck disable=SC2086
     (cd "$dir" && $PY -m infodist.train -m hydra/launcher=population hydra.launcher.n_jobs=1 \
-      method=sparse seed=0,1,2 total_frames="$frames" progress=false \
+      method=sparse $extra seed=0,1,2 total_frames="$frames" progress=false \
       hydra.sweep.dir=runs/compare/population > runs-population.log 2>&1) \
       || { echo "failed: $rev population (see $dir/runs-population.log)"; exit 1; }
   fi

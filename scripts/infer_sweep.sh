@@ -11,7 +11,8 @@ for seed in "$@"; do
   for point in $grid; do
     beta=${point%%:*}; alpha=${point##*:}
     dir=runs/infer_sweep/$features-b$beta-a$alpha/seed$seed
-    $PY -m infodist.train method=capacity env=multiroom_n2 seed="$seed" progress=false \
+    $PY -m infodist.train method=capacity env=multiroom_n2 env.backend=gym seed="$seed" \
+      progress=false \
       method.features="$features" method.beta="$beta" method.alpha="$alpha" run_dir="$dir" \
       > /dev/null 2>&1 || echo "failed: $dir (see $dir/train.log)" >&2
   done

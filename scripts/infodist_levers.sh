@@ -18,7 +18,7 @@ for seed in "$@"; do
   mkdir -p "$(dirname "$dir")"
   start=$(date +%s)
   # shellcheck disable=SC2086
-  $PY -m infodist.train $overrides method.quality_layouts=0 torch_threads=1 seed="$seed" \
+  $PY -m infodist.train env.backend=gym $overrides method.quality_layouts=0 torch_threads=1 seed="$seed" \
     cache_dir="$CACHE" run_dir="$dir" progress=false > "$dir.log" 2>&1 \
     || { echo "failed: $name seed $seed (see $dir.log)" >&2; continue; }
   wall=$(( $(date +%s) - start ))

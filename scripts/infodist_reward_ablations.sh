@@ -10,7 +10,7 @@ name=$1; overrides=$2; shift 2
 for seed in "$@"; do
   dir=runs/infodist_reward/$name/seed$seed
   # shellcheck disable=SC2086
-  $PY -m infodist.train $overrides seed="$seed" run_dir="$dir" progress=false > /dev/null 2>&1 \
+  $PY -m infodist.train env.backend=gym $overrides seed="$seed" run_dir="$dir" progress=false > /dev/null 2>&1 \
     || { echo "failed: $name seed $seed (see $dir/train.log)" >&2; continue; }
   if [[ $overrides == *method=infodist* ]]; then
     $PY -m infodist.reward_quality checkpoint="$dir/checkpoint.pt" layouts=50 seed=0 \

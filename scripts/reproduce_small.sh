@@ -8,9 +8,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 JOBS=${JOBS:-2}
-"$PY" -m infodist.train +sweep=paper_small hydra/launcher=local hydra.launcher.n_jobs="$JOBS" \
+"$PY" -m infodist.train +sweep=paper_small env.backend=gym hydra/launcher=local hydra.launcher.n_jobs="$JOBS" \
   stage=source env=multiroom_n3 seed=0 method=infodist,explore,distill,sparse,capacity,dense \
   hydra.sweep.dir=runs/paper-small/sources progress=false
-"$PY" -m infodist.train +sweep=paper_small hydra/launcher=local hydra.launcher.n_jobs="$JOBS" \
+"$PY" -m infodist.train +sweep=paper_small env.backend=gym hydra/launcher=local hydra.launcher.n_jobs="$JOBS" \
   progress=false
 "$PY" -m infodist.report runs/paper-small --out results/paper-small

@@ -12,7 +12,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 JOBS=${JOBS:-2}
-common=(+sweep=study hydra/launcher="${LAUNCHER:-population}" hydra.launcher.n_jobs="$JOBS"
+common=(+sweep=study env.backend=gym hydra/launcher="${LAUNCHER:-population}" hydra.launcher.n_jobs="$JOBS"
   progress=false)
 "$PY" -m infodist.train "${common[@]}" seed="${STUDY_SEEDS:-0,1,2}"
 "$PY" -m infodist.train "${common[@]}" seed="${EASY_SEEDS:-0,1,2}" env=multiroom_n3,multiroom_ball

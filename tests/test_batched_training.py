@@ -9,6 +9,7 @@ import os
 import numpy as np
 import pytest
 import torch
+from omegaconf import open_dict
 
 from infodist.config import compose
 from infodist.errors import ConfigError
@@ -84,9 +85,15 @@ def test_a_batched_run_resumes(make_cfg, tmp_path):
 
 
 def test_the_backend_is_part_of_a_stage_key_only_away_from_gym():
+    """The batched default keys its stages apart; env.backend=gym gives the key the code
+    gave before the field existed (its old-behaviour value, infodist.runs.keys)."""
     base = ("run_dir=/tmp/unused",)
-    assert stage_key(compose([*base, "env.backend=gym"])) == stage_key(compose(list(base)))
-    assert stage_key(compose([*base, BATCHED])) != stage_key(compose(list(base)))
+    assert stage_key(compose([*base, BATCHED])) == stage_key(compose(list(base)))
+    gym = compose([*base, "env.backend=gym"])
+    assert stage_key(gym) != stage_key(compose(list(base)))
+    with open_dict(gym.env):
+        del gym.env["backend"]  # a config from before env.backend existed
+    assert stage_key(gym) == stage_key(compose([*base, "env.backend=gym"]))
 
 
 @pytest.mark.parametrize(
@@ -153,4 +160,4 @@ def test_a_batched_runs_ceiling_is_timed_on_the_engine(make_cfg, monkeypatch):
     monkeypatch.setattr(run_io, "make_gym_vector_env", no_gym)
     assert run_io.raw_env_rate(make_cfg(BATCHED, "raw_fps_frames=512")) > 0
     with pytest.raises(AssertionError, match="gym vector env"):
-        run_io.raw_env_rate(make_cfg("raw_fps_frames=512"))
+        run_io.raw_env_rate(make_cfg("env.backend=gym", "raw_fps_frames=512"))

@@ -56,11 +56,16 @@ def test_the_default_key_is_pinned():
     study's stages (150c300) gave. A config field added with a default changes it unless
     listed in ``ADDED_FIELDS``; a change that alters results bumps ``RESULTS_VERSION`` (and
     then this pin)."""
-    assert key() == "fd40f46fa397f767"
+    gym = "env.backend=gym"
+    assert key(gym) == "fd40f46fa397f767"
     # Issue 28 made method=infodist's ensemble 2 members: a new result, a new key; the
     # session-6 default's cached stages keep theirs one override away.
-    assert key("method=infodist") == "278fd5417ba0844d"
-    assert key("method=infodist", "method.ensemble_size=5") == "e64a7d9c9b4b67b4"
+    assert key(gym, "method=infodist") == "278fd5417ba0844d"
+    assert key(gym, "method=infodist", "method.ensemble_size=5") == "e64a7d9c9b4b67b4"
+    # Issue 27 made the batched engine the default backend: other layouts, new keys; the
+    # gym backend's stages keep theirs (above) one override away.
+    assert key() == "a924efbb5e01df93"
+    assert key("method=infodist") == "c2efa9f926342768"
 
 
 def test_an_added_field_counts_only_away_from_its_old_behaviour():
