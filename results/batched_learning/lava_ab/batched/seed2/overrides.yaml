@@ -1,0 +1,14 @@
+- method=sparse
+- env=multiroom_lava
+- curriculum.source=multiroom_lava
+- init_from=/work/wt-a/runs/lava_ab/cache/sources/sparse-multiroom_n2-seed2-65d23b612d5ecfc7/checkpoint.pt
+- total_frames=300000
+- normalize_advantage=true
+- eval.every_frames=25000
+- eval.episodes=100
+- eval.at_start=true
+- analysis.visitation=false
+- analysis.feature_rank_every=0
+- env.backend=batched
+- seed=2
+- progress=false

@@ -1,0 +1,6 @@
+- method=sparse
+- env=multiroom_lava
+- seed=0
+- cache_dir=runs/lava_ab/cache
+- stage=transfer
+- progress=false
