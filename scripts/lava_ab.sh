@@ -18,7 +18,7 @@ mkdir -p "$OUT"
 # 1. The source: the curriculum's source stage on the gym backend (visitation and feature-rank
 # hooks on, as in every curriculum job), 3 seeds of 200k frames, the best of them in
 # sources.json (infodist.stages.curriculum.best_source).
-$PY -m infodist.train method=sparse env=multiroom_lava stage=source \
+$PY -m infodist.train method=sparse env=multiroom_lava stage=source env.backend=gym \
   "cache_dir=$OUT/cache" progress=false hydra.run.dir="$OUT/source_job" \
   > "$OUT/source_job.log" 2>&1 || { echo "source stage failed: $OUT/source_job.log"; exit 1; }
 SOURCE=$($PY -c "import json,sys; print(json.load(open(sys.argv[1]))['best']['run_dir'])" \
@@ -47,7 +47,7 @@ for s in $SEEDS; do printf '%s %s\n' gym "$s" batched "$s"; done \
 # cached source (stage=transfer); scripts/lava_ab_table.py compares it with $OUT/gym/seed0.
 check="$OUT/curriculum_check/gym/seed0"
 [ -f "$check/summary.json" ] || $PY -m infodist.train method=sparse env=multiroom_lava seed=0 \
-  "cache_dir=$OUT/cache" stage=transfer progress=false hydra.run.dir="$check" \
+  env.backend=gym "cache_dir=$OUT/cache" stage=transfer progress=false hydra.run.dir="$check" \
   > "$OUT/curriculum_check.log" 2>&1 || echo "FAILED: $check ($OUT/curriculum_check.log)"
 
 # 4. Optionally copy the compact per-run data into the repo (COLLECT=1).
