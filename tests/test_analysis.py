@@ -108,3 +108,33 @@ def test_analysis_hooks_only_observe(make_cfg, tmp_path):
         f"cache_dir={tmp_path / 'cache'}",
     )
     assert observed == plain
+
+
+def test_the_end_of_stage_rank_is_recorded_with_the_final_checkpoint(make_cfg, tmp_path):
+    """The periodic rank is measured before an update, so the last logged one precedes the
+    stage's end; the final checkpoint's record is the rank of the model the stage ends with."""
+    import json
+
+    from infodist.loop.trainer import Trainer
+    from infodist.runs.files import FEATURE_RANK_NAME, read_metrics_rows
+    from infodist.stages.cache import prepare
+
+    run_dir = tmp_path / "ranked"
+    cfg = prepare(
+        make_cfg(
+            "total_frames=512",
+            "analysis.feature_rank_every=256",
+            "analysis.expert_frames=256",
+            "analysis.feature_rank_states=64",
+            f"cache_dir={tmp_path / 'cache'}",
+            run_dir=run_dir,
+        )
+    )
+    summary = Trainer(cfg).train()
+    record = json.loads((run_dir / FEATURE_RANK_NAME).read_text())
+    logged = [r for r in read_metrics_rows(run_dir) if r.get("analysis/erank")]
+    assert int(logged[-1]["frames"]) < summary["frames"] == record["frames"] == 512
+    # a trainer on the finished run dir restores the final model: the same rank, measured anew
+    again = Trainer(cfg)
+    hook = next(h for h in again.method.hooks if hasattr(h, "measure"))
+    assert hook.measure(again.ctx) == {k: record[k] for k in ("analysis/erank", "analysis/srank")}

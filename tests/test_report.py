@@ -21,7 +21,8 @@ from tests.conftest import ROOT, run_module
 METHODS = ("infodist", "sparse")
 TARGETS = ("multiroom_n3", "multiroom_key")
 #: Final success level ``a`` per (method, target, seed). Each transfer run evaluates at
-#: frames 2000, 4000, 6000 with success a/3, 2a/3, a: final = a, normalised AUC = 2a/3.
+#: frames 2000, 4000, 6000 with success a/3, 2a/3, a: final = a, AUC over its 6000 frames
+#: 5a/9 (a/3 held over the first 2000 frames, before its first evaluation).
 LEVEL = {
     ("infodist", "multiroom_n3"): (0.8, 0.9),
     ("infodist", "multiroom_key"): (0.6, 0.4),
@@ -196,36 +197,53 @@ def test_report_files_and_numbers(multirun, tmp_path):
         pytest.approx(0.8),
         pytest.approx(0.9),
     )
-    # seed 1 (a = 0.3): success 0.1, 0.2, 0.3 at frames 2000, 4000, 6000
-    # -> (0.15 + 0.25) * 2000 / 4000 = 0.2; seed 0 (a = 0.1) gives 0.2 / 3
-    assert row.loc[("sparse", "multiroom_key"), "auc_max"] == pytest.approx(0.2)
-    assert row.loc[("sparse", "multiroom_key"), "auc_min"] == pytest.approx(0.2 / 3)
-    assert n3["auc_mean"] == pytest.approx(2 / 3 * 0.85)
+    # seed 1 (a = 0.3): success 0.1 held to frame 2000, then 0.1, 0.2, 0.3 at 2000, 4000,
+    # 6000 -> (0.1 * 2000 + (0.15 + 0.25) * 2000) / 6000 = 5 * 0.3 / 9 (AUC over the budget,
+    # not over the 4000 evaluated frames); seed 0 (a = 0.1) gives 5 * 0.1 / 9
+    assert row.loc[("sparse", "multiroom_key"), "auc_max"] == pytest.approx(5 * 0.3 / 9, abs=1e-6)
+    assert row.loc[("sparse", "multiroom_key"), "auc_min"] == pytest.approx(5 * 0.1 / 9, abs=1e-6)
+    assert n3["auc_mean"] == pytest.approx(5 / 9 * 0.85, abs=1e-6)
 
     agg = row.loc[("infodist", "all")]
-    assert (agg["n_targets"], agg["n_seeds"]) == (2, 4)
-    assert agg["final_success_iqm"] == pytest.approx((0.6 + 0.8) / 2)  # of 0.4 0.6 0.8 0.9
-    assert agg["auc_iqm"] == pytest.approx(2 / 3 * 0.7)
+    assert (agg["n_targets"], agg["n_replicates"], agg["n_seeds"]) == (2, 1, 4)
+    # the mean of the per-target IQMs (n3 0.85, key 0.5): no target trimmed away, where the
+    # IQM of the pooled 0.4, 0.6, 0.8, 0.9 would cut key's worst run and n3's best
+    assert agg["final_success_iqm"] == pytest.approx((0.85 + 0.5) / 2)
+    assert agg["auc_iqm"] == pytest.approx(5 / 9 * 0.675, abs=1e-6)
     for metric in ("final_success", "auc"):
         assert agg[f"{metric}_iqm_ci_low"] <= agg[f"{metric}_iqm"] <= agg[f"{metric}_iqm_ci_high"]
-    assert np.isnan(n3["final_success_iqm"])  # per-target rows carry no aggregate
+    assert n3["final_success_iqm"] == pytest.approx(0.85)  # one replicate: its seeds' mean
 
-    improvement = pd.read_csv(out / "improvement.csv").set_index("metric")
-    # infodist beats sparse in every (run, run) pair on both targets; neither reached 0.9
-    assert set(improvement["baseline"]) == {"sparse"}
-    assert improvement.loc["final_success", ["p", "ci_low", "ci_high"]].tolist() == [1, 1, 1]
-    assert improvement.loc["frames_to_threshold", "p"] == 0.5
-    assert improvement.loc["auc", "n_targets"] == 2
+    improvement = pd.read_csv(out / "improvement.csv")
+    assert list(improvement.columns) == list(tables.IMPROVEMENT_COLUMNS)
+    ours = improvement[improvement["method"] == "infodist"].set_index(["metric", "target"])
+    # infodist's one replicate beats sparse's on both targets, in every resample of seeds
+    assert ours.loc[
+        ("final_success", "all"), ["prob_improvement", "ci_low", "ci_high"]
+    ].tolist() == [1, 1, 1]
+    assert ours.loc[("auc", "all"), "n_targets"] == 2
+    # nobody reached 0.9 anywhere: no target can tell the methods apart on frames, so none
+    # enters (each would add a P of exactly 0.5 and dilute the mean)
+    assert "frames_to_threshold" not in set(improvement["metric"])
+    theirs = improvement[improvement["method"] == "sparse"].set_index(["metric", "target"])
+    assert theirs.loc[("auc", "all"), "prob_improvement"] == 0
 
     claims = pd.read_csv(out / "verdicts.csv")
     assert list(claims.columns) == list(verdicts.VERDICT_COLUMNS)
     assert list(dict.fromkeys(claims["claim"])) == [c.text for c in verdicts.CLAIMS]
-    # 2 v 2 runs on the one hard target there (key): p >= 1/6, never a verdict
+    # one replicate per method (no replicate field: all replicate 0): 1 v 1, p >= 1/2
     assert set(claims["verdict"]) == {verdicts.UNDECIDED}
+    vs_sparse = claims[(claims["worse"] == "sparse") & (claims["metric"] == verdicts.AUC.label)]
+    assert vs_sparse[["effect", "p_value", "p_value_reverse", "min_p"]].iloc[0].tolist() == [
+        1,
+        0.5,
+        1,
+        0.5,
+    ]
 
     md = (out / "results.md").read_text()
     assert "## Verdicts, claim by claim" in md
-    assert "| sparse | 2 | 1.00 [1.00, 1.00] | 0.50 [0.50, 0.50] | 1.00 [1.00, 1.00] |" in md
+    assert "| sparse | 1.00 [1.00, 1.00] | 1.00 [1.00, 1.00] |" in md
     assert "0.850 [0.80, 0.90] (2)" in md
     assert "| infodist | multiroom_n2 | 1 | 0.950 | 0: 0.700, 1: 0.950 |" in md
 
@@ -269,18 +287,22 @@ def test_no_source_metrics_skips_figures(tmp_path, capsys):
         source_run=str(source), source_seed=0, source_success=0.7, source_env="multiroom_n2"
     )
     write_run(runs / "t", summary, transfer_rows(0.5))
-    random = base_summary("random", "multiroom_lava", 0, "transfer", 0.0)
+    random = base_summary("random", "multiroom_lava", 0, "transfer", float("nan"))
     random.update(source_run=None, source_seed=None, source_success=None, source_env=None)
-    write_run(runs / "r", random, [{"update": 1, "frames": 1000, "time/wall": 0.1}])
+    nan = {"update": 1, "frames": 1000, "time/wall": 0.1, "eval/success": "nan"}
+    write_run(runs / "r", random, [nan])
     out = tmp_path / "out"
     assert report.main([str(runs), "--out", str(out)]) == 0
     assert_png(out / "transfer.png")
     assert not (out / "visitation.png").exists() and not (out / "feature_rank.png").exists()
     printed = capsys.readouterr().out
     assert "skipping visitation.png" in printed and "skipping feature_rank.png" in printed
+    # a run whose evaluations are NaN is scored as a failure, not dropped
     table = pd.read_csv(out / "results.csv").set_index(["method", "target"])
-    assert table.loc[("random", "multiroom_lava"), "final_success_mean"] == 0.0  # from summary
-    assert np.isnan(table.loc[("random", "multiroom_lava"), "auc_mean"])
+    assert table.loc[("random", "multiroom_lava"), "final_success_mean"] == 0.0
+    assert table.loc[("random", "multiroom_lava"), "auc_mean"] == 0.0
+    assert table.loc[("random", "multiroom_lava"), "n_seeds"] == 1
+    assert "not numbers: scored as success 0" in printed
 
 
 def test_no_runs_is_a_clean_error(tmp_path, capsys):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 import torch
@@ -13,6 +14,7 @@ from infodist.analysis.visitation import OffPathVisitCounter
 from infodist.errors import ConfigError
 from infodist.loop.hooks import TrainContext, TrainingHook
 from infodist.loop.models import FEATURES_KEY, OBS_KEY
+from infodist.runs.files import FEATURE_RANK_NAME, atomic_write_text
 
 
 class VisitationHook(TrainingHook):
@@ -54,7 +56,12 @@ class FeatureRankHook(TrainingHook):
     """Effective rank and srank of the critic's penultimate features (Fig. 5b).
 
     Measured on one fixed set of expert states before the first update and then every
-    ``every_frames``, so all methods and seeds are compared on the same inputs.
+    ``every_frames``, so all methods and seeds are compared on the same inputs. The periodic
+    measurements fall before an update, so the last one logged precedes the stage's end (at
+    184k of a 200k-frame stage); every checkpoint therefore also records the rank of the model
+    it holds, in its state and in ``feature_rank.json`` beside it (readable without torch):
+    the record written with the final checkpoint is the end-of-stage rank. Measuring reads the
+    model under ``no_grad`` and draws no random numbers, so training is unchanged.
     """
 
     def __init__(self, states: torch.Tensor, every_frames: int, delta: float = 0.01) -> None:
@@ -62,6 +69,10 @@ class FeatureRankHook(TrainingHook):
         self.every_frames = every_frames
         self.delta = delta
         self.next_frames = 0
+        self.ctx: TrainContext | None = None
+
+    def setup(self, ctx: TrainContext) -> None:
+        self.ctx = ctx
 
     @classmethod
     def from_expert(
@@ -102,7 +113,14 @@ class FeatureRankHook(TrainingHook):
         return self.measure(ctx)
 
     def state_dict(self) -> dict[str, Any]:
-        return {"next_frames": self.next_frames}
+        """The schedule, and the rank of the model being checkpointed (module docstring)."""
+        state: dict[str, Any] = {"next_frames": self.next_frames}
+        if self.ctx is not None:
+            record = {"frames": self.ctx.frames, "updates": self.ctx.updates}
+            state["checkpoint_rank"] = {**record, **self.measure(self.ctx)}
+            path = self.ctx.run_dir / FEATURE_RANK_NAME
+            atomic_write_text(path, json.dumps(state["checkpoint_rank"], indent=2))
+        return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.next_frames = state["next_frames"]

@@ -1,5 +1,5 @@
 """The report's figures: transfer curves with min-max envelopes or bootstrap CI bands,
-source-stage analyses."""
+source-stage analyses, and per target the method x method probability of improvement."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
 
 from infodist.runs.files import (
     EVAL_SUCCESS,
@@ -20,7 +21,15 @@ from infodist.runs.files import (
 )
 from infodist.runs.read import Run
 from infodist.runs.scores import BOOTSTRAP_SEED, CI_LEVEL, N_RESAMPLES, percentile_interval
-from infodist.runs.tables import METHOD_ORDER, TARGET_ORDER, curve, ordered
+from infodist.runs.tables import (  # noqa: E402
+    AGGREGATE_TARGET,
+    HARD_AGGREGATE,
+    METHOD_ORDER,
+    TARGET_ORDER,
+    curve,
+    ordered,
+    success_curve,
+)
 
 SUCCESS, VISITS = EVAL_SUCCESS, OFFPATH_VISITS
 REWARD_QUALITY = (
@@ -106,7 +115,8 @@ def plot_envelopes(
     drawn."""
     drawn = False
     for method in ordered({r.method for r in runs}, METHOD_ORDER):
-        curves = [curve(r.metrics, column) for r in runs if r.method == method]
+        read = success_curve if column == SUCCESS else lambda r: curve(r.metrics, column)
+        curves = [read(r) for r in runs if r.method == method]
         x, mean, low, high = BANDS[band](curves)
         if not x.size:
             continue
@@ -187,4 +197,48 @@ def plot_source_metric(
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     save_figure(fig, axes, path)
+    return True
+
+
+def plot_improvement(improvement: pd.DataFrame, path: Path, metric: str = "auc") -> bool:
+    """A heat map per target (and per aggregate) of P(row method > column method) on
+    ``metric`` between replicates, the value in each cell; False if there is nothing to draw.
+    Red above 0.5 (the row method better), blue below."""
+    rows = improvement[improvement["metric"] == metric]
+    if rows.empty:
+        return False
+    aggregates = [a for a in (HARD_AGGREGATE, AGGREGATE_TARGET) if a in set(rows["target"])]
+    targets = ordered(set(rows["target"]) - set(aggregates), TARGET_ORDER) + aggregates
+    methods = ordered(set(rows["method"]) | set(rows["baseline"]), METHOD_ORDER)
+    index = {m: i for i, m in enumerate(methods)}
+    side = 0.5 * len(methods) + 1.8
+    ncols = min(3, len(targets))
+    nrows = -(-len(targets) // ncols)
+    fig, grid_of_axes = plt.subplots(
+        nrows,
+        ncols,
+        figsize=(side * ncols + 1.2, side * nrows),
+        squeeze=False,
+        layout="constrained",
+    )
+    axes = list(grid_of_axes.flat)
+    for ax in axes[len(targets) :]:
+        ax.set_visible(False)
+    for n, (ax, target) in enumerate(zip(axes, targets, strict=False)):
+        grid = np.full((len(methods), len(methods)), np.nan)
+        for r in rows[rows["target"] == target].itertuples():
+            grid[index[r.method], index[r.baseline]] = r.prob_improvement
+        image = ax.imshow(grid, vmin=0, vmax=1, cmap="RdBu_r")
+        for (i, j), value in np.ndenumerate(grid):
+            if not np.isnan(value):
+                ink = "white" if abs(value - 0.5) > 0.3 else "black"
+                ax.text(j, i, f"{value:.2f}", ha="center", va="center", fontsize=7, color=ink)
+        ax.set_xticks(range(len(methods)), methods, rotation=60, ha="right", fontsize=7)
+        ax.set_yticks(range(len(methods)), methods if n % ncols == 0 else [], fontsize=7)
+        ax.set_title(target, fontsize=9)
+    fig.supxlabel("Y (column)", fontsize=9)
+    fig.supylabel("X (row)", fontsize=9)
+    fig.colorbar(image, ax=axes[: len(targets)], shrink=0.7, label=f"P(X > Y) on {metric}")
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
     return True

@@ -17,6 +17,13 @@ CHECKPOINT_META_NAME = "checkpoint.json"  # beside it: method, env, seed, frames
 METRICS_NAME = "metrics.csv"  # one row per PPO update
 SUMMARY_NAME = "summary.json"  # written last: a run with it is finished
 SOURCES_NAME = "sources.json"  # a transfer job's source seeds and the one it chose
+#: The feature rank of the model each checkpoint holds, beside it (FeatureRankHook): the one
+#: written with the last checkpoint is the rank at the end of the stage.
+FEATURE_RANK_NAME = "feature_rank.json"
+#: Hydra's record of a job's composed config (interpolations as written), in the job's dir.
+HYDRA_CONFIG_PATH = ".hydra/config.yaml"
+#: A run exported by ``python -m infodist.runs.export``: the evaluation rows of metrics.csv.
+EVALUATION_NAME = "evaluation.csv"
 
 #: The curriculum's source task (M1): the default of ``infodist.config.CurriculumConfig.source``
 #: and, for the report, the env on which a plain single run counts as a source run (Fig. 5).
@@ -27,6 +34,9 @@ EVAL_SUCCESS = "eval/success"
 EVAL_RETURN = "eval/return"
 EVAL_LENGTH = "eval/length"
 OFFPATH_VISITS = "analysis/offpath_visits_running"
+OFFPATH_VISITS_BATCH = "analysis/offpath_visits"  # mean over the episodes ending in the batch
+TRAIN_EPISODES = "train/episodes"  # episodes ending in the batch (the same ones)
+TRAIN_LENGTH = "train/length"  # their mean length
 ERANK = "analysis/erank"
 SRANK = "analysis/srank"
 

@@ -2,8 +2,10 @@
 
 Three things must agree on it, and all read it from here: the run directory's name (Hydra's
 ``override_dirname`` through :func:`run_name`), the stage cache key (``infodist.stages.cache``) and
-the resume check (``infodist.loop.trainer``). A key listed here may differ between a run and its
-rerun: the rerun lands in the same directory, reuses the same cached stage and resumes.
+the resume check (``infodist.loop.trainer``); the report's configuration fingerprint
+(``infodist.runs.provenance``) reads it too, to tell which runs may share a cell. A key listed
+here may differ between a run and its rerun: the rerun lands in the same directory, reuses the
+same cached stage and resumes.
 Dependency-free on purpose: the config resolvers import it before anything else.
 """
 
@@ -70,11 +72,17 @@ def resume_comparable(container: Mapping[str, Any]) -> dict[str, Any]:
     """The top-level entries of a resolved config that must match for a resume.
 
     ``eval`` is extendable as a whole, so the nested ``eval.num_envs`` needs no special case;
-    an ``ADDED_FIELDS`` entry (top-level, or dotted as ``env.backend``) at its old-behaviour
-    value is left out.
+    an ``ADDED_FIELDS`` entry at its old-behaviour value is left out (``without_added_fields``).
     """
     skip = {k for k in RESULT_NEUTRAL_KEYS if "." not in k} | set(EXTENDABLE_KEYS)
-    kept = {k: v for k, v in container.items() if k not in skip}
+    return without_added_fields({k: v for k, v in container.items() if k not in skip})
+
+
+def without_added_fields(container: Mapping[str, Any]) -> dict[str, Any]:
+    """``container`` less each ``ADDED_FIELDS`` entry (top-level, or dotted as ``env.backend``)
+    that holds its old-behaviour value: a config written before the field existed and one
+    written after, at that value, compare equal."""
+    kept = dict(container)
     for path, old in ADDED_FIELDS.items():
         head, _, leaf = path.partition(".")
         if not leaf:

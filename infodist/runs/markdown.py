@@ -32,11 +32,19 @@ def source_markdown(stages: pd.DataFrame) -> list[str]:
     lines = ["## Source stage (M1)", ""]
     if stages.empty:
         return [*lines, "No source runs found.", ""]
-    header = ["method", "source env", "best seed", "its M1 success", "seeds found: success"]
+    header = [
+        "method",
+        "source env",
+        "best seed",
+        "its M1 success",
+        "seeds found: success",
+        "replicate",
+    ]
     lines += markdown_table(header, stages.itertuples(index=False))
     lines += [
-        "Best seed: the source seed the transfer runs loaded (`source_seed`, `source_success`);"
-        " without transfer runs, the source run found with the highest `final_success`.",
+        "Best seed: the source seed the replicate's transfer runs loaded (`source_seed`, "
+        "`source_success`; replicate r selects among source seeds `source_seeds`); without "
+        "transfer runs, the source run found with the highest `final_success`.",
         "",
     ]
     return lines
@@ -48,7 +56,7 @@ def transfer_markdown(table: pd.DataFrame) -> list[str]:
     targets = list(dict.fromkeys(per_target["target"]))
     methods = list(dict.fromkeys(table["method"]))
     lines = []
-    for metric, name in (("final_success", "Final greedy success"), ("auc", "Normalised AUC")):
+    for metric, name in (("final_success", "Final greedy success"), ("auc", "AUC over the budget")):
         lines += [f"## {name} per target: mean [min, max] (seeds)", ""]
         rows = []
         for method in methods:
@@ -77,11 +85,16 @@ def transfer_markdown(table: pd.DataFrame) -> list[str]:
         agg = table[table["target"] == label]
         if agg.empty:
             continue
-        lines += [f"## {title}: IQM [{level}% stratified-bootstrap CI]", ""]
+        lines += [
+            f"## {title}: mean over targets of the IQM over replicates "
+            f"[{level}% hierarchical-bootstrap CI]",
+            "",
+        ]
         rows = [
             [
                 r["method"],
                 r["n_targets"],
+                r["n_replicates"],
                 r["n_seeds"],
                 f"{fmt(r['final_success_iqm'])} [{fmt(r['final_success_iqm_ci_low'])}, "
                 f"{fmt(r['final_success_iqm_ci_high'])}]",
@@ -89,7 +102,7 @@ def transfer_markdown(table: pd.DataFrame) -> list[str]:
             ]
             for _, r in agg.iterrows()
         ]
-        header = ["method", "targets", "scores", "final success IQM", "AUC IQM"]
+        header = ["method", "targets", "replicates", "runs", "final success", "AUC"]
         lines += markdown_table(header, rows)
     return lines
 
@@ -156,11 +169,15 @@ def write_markdown(
     else:
         lines += transfer_markdown(table)
         lines += [
-            "Final success: last logged `eval/success` of a transfer run (summary "
-            "`final_success` if none). AUC: trapezoid of `eval/success` over transfer frames "
-            "divided by the evaluated frame span (in [0, 1]). IQM: mean of the middle 50% of "
-            f"all (target, seed) scores; CI: {n_resamples} stratified-bootstrap resamples of "
-            f"seeds within each target, percentile interval, RNG seed {seed}.",
+            "Final success: greedy success at the end of the budget (the last evaluation, or "
+            "the summary's final one where the run trained past it). AUC: trapezoid of "
+            "`eval/success` over [0, budget] divided by the budget (in [0, 1]). A run's NaN "
+            "evaluation counts as success 0. IQM: per target, the mean of the middle 50% of "
+            "the replicates' scores (a replicate's score: the mean over its transfer seeds); "
+            "aggregates are the mean of those over the targets, so no target is trimmed. "
+            f"CI: {n_resamples} hierarchical-bootstrap resamples (replicates, drawn jointly "
+            "across targets, then seeds within each), percentile interval, RNG seed "
+            f"{seed}.",
             "",
         ]
     if improvement is not None and len(improvement):
@@ -195,65 +212,103 @@ METRIC_NAMES = {
 }
 
 
-def improvement_markdown(improvement: pd.DataFrame) -> list[str]:
-    """One row per baseline, a ``P [low, high]`` column per metric."""
-    method = improvement["method"].iloc[0]
-    metrics = list(dict.fromkeys(improvement["metric"]))
-    rows = []
-    for baseline, group in improvement.groupby("baseline", sort=False):
-        cells = {
-            r.metric: f"{fmt(r.p, 2)} [{fmt(r.ci_low, 2)}, {fmt(r.ci_high, 2)}]"
-            for r in group.itertuples()
-        }
-        rows.append([baseline, int(group["n_targets"].max()), *(cells.get(m, "") for m in metrics)])
-    header = [
-        "baseline",
-        "targets",
-        *(f"P({method} > baseline): {METRIC_NAMES.get(m, m)}" for m in metrics),
+def improvement_markdown(improvement: pd.DataFrame, method: str = "infodist") -> list[str]:
+    """P(``method`` > baseline): a row per baseline, a ``P [low, high]`` column per metric over
+    the hard targets (all targets when there are no easy ones), then per target on AUC."""
+    mine = improvement[improvement["method"] == method]
+    if mine.empty:
+        return []
+    aggregate = HARD_AGGREGATE if HARD_AGGREGATE in set(mine["target"]) else AGGREGATE_TARGET
+    metrics = list(dict.fromkeys(mine["metric"]))
+    baselines = list(dict.fromkeys(mine["baseline"]))
+    targets = [
+        t for t in dict.fromkeys(mine["target"]) if t not in (AGGREGATE_TARGET, HARD_AGGREGATE)
     ]
+
+    def cell(rows: pd.DataFrame) -> str:
+        if rows.empty:
+            return ""
+        r = rows.iloc[0]
+        return f"{fmt(r.prob_improvement, 2)} [{fmt(r.ci_low, 2)}, {fmt(r.ci_high, 2)}]"
+
+    def pick(baseline: str, metric: str, target: str) -> pd.DataFrame:
+        m = mine[(mine["baseline"] == baseline) & (mine["metric"] == metric)]
+        return m[m["target"] == target]
+
+    rows = [[b, *(cell(pick(b, m, aggregate)) for m in metrics)] for b in baselines]
+    header = ["baseline", *(f"P({method} > baseline): {METRIC_NAMES.get(m, m)}" for m in metrics)]
+    per_target = [[b, *(cell(pick(b, "auc", t)) for t in targets)] for b in baselines]
     return [
-        f"## Probability of improvement of {method}",
+        f"## Probability of improvement of {method} ({aggregate} targets)",
         "",
         *markdown_table(header, rows),
+        f"## Probability of improvement of {method} per target: AUC",
         "",
-        "rliable's P(X > Y): per target, the share of (X run, Y run) pairs in which X scores "
-        "higher (ties a half), averaged over the targets both ran; 0.5 is no difference. CI: "
-        "the same stratified bootstrap, each method's seeds resampled within each target. "
-        "A run that never reached 0.9 loses on frames to every run that did.",
+        *markdown_table(["baseline", *targets], per_target),
+        "P(X > Y) between replicates (`infodist.runs.hierarchical`): per target, the share "
+        "of (X replicate, Y replicate) pairs in which X's replicate scores higher (a "
+        "replicate's score is the mean over its transfer seeds; ties a half), then the mean "
+        "over the targets; 0.5 is no difference. CI: the hierarchical bootstrap. Frames to "
+        "0.9 are scored as the share of the budget left after reaching 0.9 (never: 0), on "
+        "the targets where some run of either method reached it. `improvement.csv` has "
+        "every ordered pair of methods; `improvement.png` the AUC matrices.",
         "",
     ]
+
+
+def holm_cell(p: float, p_reverse: float) -> str:
+    return "no data" if math.isnan(p) else f"{fmt(p)} ({fmt(p_reverse)})"
 
 
 def verdicts_markdown(verdicts: pd.DataFrame) -> list[str]:
-    """A line per claim (its verdict), then each comparison's numbers beneath it."""
+    """A line per claim (its verdict and Holm-adjusted p), then each comparison's numbers."""
     lines = ["## Verdicts, claim by claim", ""]
-    header = ["claim", "verdict", "comparison", "metric", "tasks", "runs", "P [CI]", "p", "outcome"]
+    header = [
+        "claim",
+        "verdict",
+        "Holm p (reverse)",
+        "comparison",
+        "metric",
+        "tasks",
+        "replicates",
+        "P [CI]",
+        "p (reverse)",
+        "outcome",
+    ]
     rows = []
     for claim, group in verdicts.groupby("claim", sort=False):
         for i, r in enumerate(group.itertuples()):
+            first = i == 0
             rows.append(
                 [
-                    f"{claim} ({r.where})" if i == 0 else "",
-                    f"**{r.verdict}**" if i == 0 else "",
+                    f"{claim} ({r.where})" if first else "",
+                    f"**{r.verdict}**" if first else "",
+                    holm_cell(r.claim_p_holm, r.claim_p_reverse_holm) if first else "",
                     f"{r.better} beats {r.worse}",
                     r.metric,
                     r.tasks,
-                    f"{r.n_better} v {r.n_worse}",
-                    f"{fmt(r.p, 2)} [{fmt(r.ci_low, 2)}, {fmt(r.ci_high, 2)}]",
-                    fmt(r.p_value, 3),
+                    f"{r.n_replicates_better} v {r.n_replicates_worse}",
+                    f"{fmt(r.effect, 2)} [{fmt(r.ci_low, 2)}, {fmt(r.ci_high, 2)}]",
+                    f"{fmt(r.p_value)} ({fmt(r.p_value_reverse)})",
                     r.outcome,
                 ]
             )
     lines += markdown_table(header, rows)
+    alpha, margin = verdicts["alpha"].iloc[0], verdicts["margin"].iloc[0]
     lines += [
-        "Rule (`infodist.runs.verdicts`, fixed before the numbers): a comparison *holds* when "
-        "the 95% CI of P(X > Y) lies above 0.5 and the stratified permutation p <= 0.05, is "
-        "*contradicted* when the CI lies below 0.5 and the reverse p <= 0.05; transfer "
-        "comparisons are decided on AUC and may be vetoed by frames to 0.9 (the hard targets). "
-        "A claim is reproduced when every comparison holds, not reproduced when one is "
-        "contradicted, else undecided. Source-stage claims compare each method's source "
-        "seeds on M1 (`runs`); with n v m seeds the smallest possible p is 1 / C(n + m, n): "
-        "0.05 for 3 v 3, 0.004 for 5 v 5.",
+        f"Rule (`infodist.runs.verdicts`, fixed before the numbers; alpha {alpha:g}, "
+        f"equivalence margin {margin:g}): each comparison's effect is P(X > Y) between "
+        "replicates, averaged over the hard targets for transfers, with its 95% "
+        "hierarchical-bootstrap CI and one-sided replicate-level permutation p-values both "
+        "ways. A claim's p is its comparisons' largest p (intersection-union), its reverse p "
+        "the smallest reverse p times the number of comparisons; both are Holm-adjusted over "
+        "the claims. *Reproduced*: Holm p <= alpha, every CI above 0.5 and no comparison "
+        "reversed on frames to 0.9; *reversed*: Holm reverse p <= alpha with that "
+        "comparison's CI below 0.5; *no difference*: every CI within 0.5 +- the margin, over "
+        "the targets and on each; else "
+        "*undecided*. Source-stage claims take each source seed as a unit. With n v m "
+        "units the smallest p is 1 / C(n + m, n) (`min_p` in `verdicts.csv`): 0.0040 at "
+        "5 v 5 replicates, so Holm over more than 12 claims cannot reach 0.05 there.",
         "",
     ]
     return lines

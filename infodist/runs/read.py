@@ -1,4 +1,9 @@
-"""Reading finished runs: a run dir's summary and metrics, found at any depth."""
+"""Reading finished runs: a run dir's summary and metrics, found at any depth.
+
+A run dir is a training run's own (``metrics.csv``, one row per update) or one exported by
+``python -m infodist.runs.export`` (``evaluation.csv``, the rows and columns the report reads);
+both read as a :class:`Run`.
+"""
 
 from __future__ import annotations
 
@@ -11,6 +16,8 @@ import pandas as pd
 
 from infodist.errors import InfodistError
 from infodist.runs.files import (
+    EVAL_SUCCESS,
+    EVALUATION_NAME,
     METRICS_NAME,
     SOURCE_ENV,
     SOURCES_NAME,
@@ -60,6 +67,13 @@ class Run:
         # Summaries written before stages existed are plain one-stage runs.
         return str(self.summary.get("stage", "single"))
 
+    @property
+    def replicate(self) -> int:
+        """The source selection a transfer ran from (``curriculum.replicate``); runs written
+        before replicates existed (results/study) are all replicate 0."""
+        value = self.summary.get("replicate")
+        return 0 if value is None else int(value)
+
 
 def gif_name(method: str, env: str) -> str:
     return f"{method}-{env}.gif"
@@ -79,16 +93,26 @@ def find_summaries(root: Path) -> list[Path]:
 
 
 def read_metrics(path: Path) -> pd.DataFrame:
-    """``metrics.csv`` as numbers (empty cells, e.g. rows without an evaluation, are NaN)."""
+    """``metrics.csv`` as numbers (empty cells, e.g. rows without an evaluation, are NaN).
+
+    An evaluation that was logged but is not a number (``nan``) is scored as a failure,
+    success 0, never dropped: a run that broke down must count against its method.
+    """
     if not path.exists():
         note(f"no {METRICS_NAME} in {path.parent}")
         return pd.DataFrame()
     try:
-        frame = pd.read_csv(path)
+        text = pd.read_csv(path, dtype=str, keep_default_na=False)
     except (pd.errors.EmptyDataError, pd.errors.ParserError) as err:
         note(f"unreadable {path}: {err}")
         return pd.DataFrame()
-    return frame.apply(pd.to_numeric, errors="coerce")
+    frame = text.apply(pd.to_numeric, errors="coerce")
+    if EVAL_SUCCESS in frame:
+        failed = (text[EVAL_SUCCESS].str.strip() != "") & frame[EVAL_SUCCESS].isna()
+        if failed.any():
+            note(f"{int(failed.sum())} evaluations in {path} are not numbers: scored as success 0")
+            frame.loc[failed, EVAL_SUCCESS] = 0.0
+    return frame
 
 
 def load_run(run_dir: Path) -> Run | None:
@@ -101,7 +125,10 @@ def load_run(run_dir: Path) -> Run | None:
     if not isinstance(summary, dict):
         note(f"skipping {run_dir}: {SUMMARY_NAME} is not an object")
         return None
-    return Run(run_dir.resolve(), summary, read_metrics(run_dir / METRICS_NAME))
+    metrics = run_dir / METRICS_NAME
+    if not metrics.exists() and (run_dir / EVALUATION_NAME).exists():
+        metrics = run_dir / EVALUATION_NAME
+    return Run(run_dir.resolve(), summary, read_metrics(metrics))
 
 
 def load_runs(dirs: Iterable[Path]) -> list[Run]:
@@ -120,8 +147,11 @@ def load_runs(dirs: Iterable[Path]) -> list[Run]:
 
 
 def linked_source_dirs(transfer: Iterable[Run]) -> list[Path]:
-    """The source runs whose weights transfer runs loaded (``source_run``; null for random)."""
-    return sorted({Path(r.summary["source_run"]) for r in transfer if r.summary.get("source_run")})
+    """The source runs whose weights transfer runs loaded (``source_run``; null for random).
+    An exported run names its source relative to its own dir."""
+    return sorted(
+        {r.path / r.summary["source_run"] for r in transfer if r.summary.get("source_run")}
+    )
 
 
 def listed_source_dirs(root: Path) -> list[Path]:

@@ -1,6 +1,10 @@
-"""The report's statistics: normalised AUC, the interquartile mean and its stratified-bootstrap
+"""The report's statistics: AUC over the budget, the interquartile mean and its stratified-bootstrap
 confidence interval, and the probability of improvement P(X > Y) with its CI (Agarwal et al.
-2021, rliable). numpy only, so they are testable in isolation."""
+2021, rliable). numpy only, so they are testable in isolation.
+
+The probability of improvement, bootstrap and permutation test here take every run as a unit
+(rliable's setting); the report uses their replicate-level versions
+(``infodist.runs.hierarchical``), whose unit is an independent source selection."""
 
 from __future__ import annotations
 
@@ -35,6 +39,24 @@ def auc(frames: Sequence[float], success: Sequence[float]) -> float:
     if span <= 0:
         return float(y.mean())
     return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(x)) / span)
+
+
+def auc_over_budget(frames: Sequence[float], success: Sequence[float], budget: float) -> float:
+    """Mean success over the budget: trapezoid area under success(frames) on [0, budget],
+    divided by the budget, so in [0, 1] and comparable between runs evaluated on different
+    schedules; evaluations past the budget are cut at it (interpolated), and before the first
+    evaluation success is taken as that evaluation's. NaN successes count as 0 (a failure);
+    no evaluation or no budget: NaN."""
+    x, y = np.asarray(frames, float), np.asarray(success, float)
+    keep = ~np.isnan(x)
+    x, y = x[keep], np.nan_to_num(y[keep], nan=0.0)
+    if x.size == 0 or not budget > 0:
+        return math.nan
+    order = np.argsort(x, kind="stable")
+    x, y = x[order], y[order]
+    grid = np.concatenate([[0.0], x[(x > 0) & (x < budget)], [float(budget)]])
+    values = np.interp(grid, x, y)
+    return float(np.sum(0.5 * (values[1:] + values[:-1]) * np.diff(grid)) / budget)
 
 
 def iqm(values: Sequence[float] | np.ndarray) -> float | np.ndarray:
@@ -192,6 +214,7 @@ __all__ = [
     "CI_LEVEL",
     "N_RESAMPLES",
     "auc",
+    "auc_over_budget",
     "iqm",
     "percentile_interval",
     "permutation_p_value",

@@ -1,21 +1,41 @@
-"""The paper's claims, each decided from the runs by one stated rule (results/study's verdicts).
+"""The paper's claims, each decided from the runs by one stated rule, the replicate the unit.
 
 A claim is a set of pairwise comparisons "X beats Y on metric M" (Fig. 4's ordering of the
 methods on the targets; Fig. 5's visitation and feature rank of the source stages). Each
-comparison gets rliable's probability of improvement P(X > Y) with its stratified-bootstrap
-CI and a stratified permutation p-value, and one outcome:
+comparison gets its effect size, the probability of improvement P(X > Y) between replicates
+(``infodist.runs.hierarchical``: per target, then the mean over the targets, so no target is
+dropped), its hierarchical-bootstrap 95% CI, and two one-sided replicate-level permutation
+p-values: ``p_value`` for X > Y and ``p_value_reverse`` for Y > X. Transfer comparisons are
+decided on AUC over the budget over the hard targets, and checked on frames to 0.9 (as
+``reach``, on the targets where either method's runs reached 0.9 at all). Source-stage
+comparisons take each source seed as its own unit (each trained independently).
 
-* ``holds``: the CI's lower end is above 0.5 and p <= ``ALPHA``;
-* ``contradicted``: the CI's upper end is below 0.5 and the reverse comparison's p <= ``ALPHA``;
-* ``undecided``: anything else (a CI straddling 0.5, or too few seeds for any p to be small:
-  3 vs 3 on one task cannot go below 0.05).
+A claim's p-values combine its k comparisons:
 
-Transfer comparisons are decided on AUC over the budget and checked on frames to greedy 0.9
-(the study's two primary metrics): a comparison holds when AUC holds and frames are not
-contradicted, is contradicted when AUC is and frames do not hold. A claim is *reproduced*
-when all its comparisons hold, *not reproduced* when any is contradicted, else *undecided*.
-The rule is fixed before the numbers are read, and every number behind a verdict is in the
-table, so a reader can apply another.
+* ``claim_p`` = the largest ``p_value``: the claim says *every* comparison holds, so it is an
+  intersection-union test (Berger 1982), valid at level alpha without a within-claim correction;
+* ``claim_p_reverse`` = min(1, k x the smallest ``p_value_reverse``): the claim is reversed when
+  *any* comparison is, a union of k tests, Bonferroni-corrected within the claim.
+
+The family is the claims (those with data on every comparison; one without is undecided and
+not counted): Holm's step-down adjustment over ``claim_p``, and separately over
+``claim_p_reverse`` (``claim_p_holm``, ``claim_p_reverse_holm``), each at ``ALPHA``. Verdicts:
+
+* **reproduced**: ``claim_p_holm`` <= alpha, every comparison's CI above 0.5, and no transfer
+  comparison vetoed by frames to 0.9 (its reverse p <= alpha with its CI below 0.5);
+* **reversed**: ``claim_p_reverse_holm`` <= alpha and the comparison behind it has its CI
+  below 0.5;
+* **no difference**: every comparison's CI inside 0.5 +- ``margin``, over the targets and on
+  each of them (``targets_ci_low``, ``targets_ci_high``: a win on one target and a loss on
+  another average to 0.5 without being equivalent); the margin is an equivalence margin on P,
+  recorded in the table; not a significance test, so not corrected;
+* **undecided**: anything else, including a claim without data.
+
+Each row also says what one comparison shows alone (``outcome``: holds / reversed /
+equivalent / undecided, by the same rule at the comparison's unadjusted p-values) and the
+smallest p its permutation test can give (``min_p``: 1 / C(n + m, n) for n v m replicates). The
+rule is fixed before the numbers are read, and every number behind a verdict is in the table,
+so a reader can apply another.
 """
 
 from __future__ import annotations
@@ -27,23 +47,20 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from infodist.runs.files import ERANK, OFFPATH_VISITS
+from infodist.runs.files import ERANK
+from infodist.runs.hierarchical import design, holm, improvement_with_ci, permutation_test
+from infodist.runs.provenance import VISITS_PER_STEP
 from infodist.runs.read import Run
-from infodist.runs.scores import (
-    BOOTSTRAP_SEED,
-    N_RESAMPLES,
-    auc,
-    permutation_p_value,
-    probability_of_improvement,
-    probability_of_improvement_ci,
-)
-from infodist.runs.tables import HARD_TARGETS, curve
+from infodist.runs.scores import BOOTSTRAP_SEED, N_RESAMPLES
+from infodist.runs.tables import HARD_TARGETS, curve, informative_targets
 
 ALPHA = 0.05
+#: Equivalence margin on P(X > Y): within 0.5 +- this, a difference too small to matter.
+MARGIN = 0.1
 SOURCE_TASK = "M1"
 
-HOLDS, CONTRADICTED, UNDECIDED = "holds", "contradicted", "undecided"
-REPRODUCED, NOT_REPRODUCED = "reproduced", "not reproduced"
+HOLDS, REVERSED, EQUIVALENT, UNDECIDED = "holds", "reversed", "equivalent", "undecided"
+REPRODUCED, NO_DIFFERENCE = "reproduced", "no difference"
 
 
 @dataclass(frozen=True)
@@ -55,9 +72,9 @@ class Metric:
     label: str
 
 
-AUC = Metric("auc", True, "transfer AUC")
-FRAMES = Metric("frames_to_threshold", False, "frames to 0.9")
-VISITS_MEAN = Metric("offpath_visits", False, "off-path visits per episode, stage mean")
+AUC = Metric("auc", True, "transfer AUC over the budget")
+FRAMES = Metric("reach", True, "frames to 0.9 (budget share left after reaching it)")
+VISITS = Metric("offpath_visits_per_step", False, "off-path visits per step, whole stage")
 ERANK_FINAL = Metric("erank_final", True, "effective rank at the end of the stage")
 ERANK_MIN = Metric("erank_min", True, "lowest effective rank during the stage")
 
@@ -105,9 +122,24 @@ CLAIMS = (
         "Fig. 4",
     ),
     Claim(
+        "(added) InfODist beats Sparse given as many source-stage env frames "
+        "(sparse_matched: its teacher's frames included)",
+        (("infodist", "sparse_matched"),),
+        AUC,
+        True,
+        "Fig. 4",
+    ),
+    Claim(
+        "(added) this repository's InfODist beats the paper's setting (infodist_paper)",
+        (("infodist", "infodist_paper"),),
+        AUC,
+        True,
+        "Fig. 4",
+    ),
+    Claim(
         "Visitation falls with informative rewards (InfODist below Sparse)",
         (("infodist", "sparse"),),
-        VISITS_MEAN,
+        VISITS,
         False,
         "Fig. 5a",
     ),
@@ -115,7 +147,7 @@ CLAIMS = (
         "(added) the learned reward, not the shaping's form, lowers visitation (InfODist "
         "below the constant-f control)",
         (("infodist", "infodist_control"),),
-        VISITS_MEAN,
+        VISITS,
         False,
         "Fig. 5a",
     ),
@@ -158,25 +190,38 @@ CLAIMS = (
 )
 
 
+def end_rank(run: Run) -> float:
+    """The effective rank at the end of the stage (``feature_rank_end``, the final
+    checkpoint's record where there is one), else the last logged value."""
+    record = run.summary.get("feature_rank_end") or {}
+    if record.get("erank") is not None:
+        return float(record["erank"])
+    _, erank = curve(run.metrics, ERANK)
+    return float(erank[-1]) if erank.size else math.nan
+
+
 def source_scores(sources: Iterable[Run]) -> pd.DataFrame:
-    """One row per source run: its stage mean of off-path visits and its final and lowest
-    effective rank (NaN where the run did not log them). The task column is ``M1`` for
-    all, so the comparisons treat the source stage as one stratum."""
+    """One row per source run: off-path visits per step over its whole stage, its effective
+    rank at the end of the stage and its lowest (NaN where not logged). Each source seed is
+    its own unit (``replicate`` = its seed) on the one task ``M1``."""
     rows = []
     for run in sources:
-        frames, visits = curve(run.metrics, OFFPATH_VISITS)
+        _, per_step = curve(run.metrics, VISITS_PER_STEP)
         _, erank = curve(run.metrics, ERANK)
+        final = end_rank(run)
+        lowest = np.concatenate([erank, [final]]) if not math.isnan(final) else erank
         rows.append(
             {
                 "method": run.method,
                 "target": SOURCE_TASK,
+                "replicate": run.seed,
                 "seed": run.seed,
-                VISITS_MEAN.column: auc(frames, visits) if visits.size else math.nan,
-                ERANK_FINAL.column: float(erank[-1]) if erank.size else math.nan,
-                ERANK_MIN.column: float(erank.min()) if erank.size else math.nan,
+                VISITS.column: float(per_step[-1]) if per_step.size else math.nan,
+                ERANK_FINAL.column: final,
+                ERANK_MIN.column: float(lowest.min()) if lowest.size else math.nan,
             }
         )
-    columns = ["method", "target", "seed", VISITS_MEAN.column, ERANK_FINAL.column]
+    columns = ["method", "target", "replicate", "seed", VISITS.column, ERANK_FINAL.column]
     return pd.DataFrame(rows, columns=[*columns, ERANK_MIN.column])
 
 
@@ -186,23 +231,43 @@ class Comparison:
     worse: str
     metric: Metric
     n_targets: int
-    n_better: int
-    n_worse: int
-    p: float
+    n_replicates_better: int
+    n_replicates_worse: int
+    n_runs_better: int
+    n_runs_worse: int
+    effect: float
     ci_low: float
     ci_high: float
     p_value: float
     p_value_reverse: float
+    min_p: float
+    #: The widest the per-target CIs reach: the lowest lower end, the highest upper end.
+    targets_ci_low: float
+    targets_ci_high: float
 
     @property
-    def outcome(self) -> str:
-        if self.n_targets == 0 or math.isnan(self.p):
-            return UNDECIDED
-        if self.ci_low > 0.5 and self.p_value <= ALPHA:
+    def has_data(self) -> bool:
+        return self.n_targets > 0 and not math.isnan(self.effect)
+
+    def holds(self, alpha: float = ALPHA) -> bool:
+        return self.has_data and self.ci_low > 0.5 and self.p_value <= alpha
+
+    def reversed(self, alpha: float = ALPHA) -> bool:
+        return self.has_data and self.ci_high < 0.5 and self.p_value_reverse <= alpha
+
+    def equivalent(self, margin: float = MARGIN) -> bool:
+        """The CI of the effect inside 0.5 +- ``margin``, over the targets and on each: a mean
+        P of 0.5 from a win on one target and a loss on another is no equivalence."""
+        low, high = min(self.ci_low, self.targets_ci_low), max(self.ci_high, self.targets_ci_high)
+        return self.has_data and 0.5 - margin <= low and high <= 0.5 + margin
+
+    def outcome(self, alpha: float = ALPHA, margin: float = MARGIN) -> str:
+        """What this comparison shows alone, at its unadjusted p-values."""
+        if self.holds(alpha):
             return HOLDS
-        if self.ci_high < 0.5 and self.p_value_reverse <= ALPHA:
-            return CONTRADICTED
-        return UNDECIDED
+        if self.reversed(alpha):
+            return REVERSED
+        return EQUIVALENT if self.equivalent(margin) else UNDECIDED
 
 
 def compare(
@@ -214,51 +279,91 @@ def compare(
     n_resamples: int = N_RESAMPLES,
     seed: int = BOOTSTRAP_SEED,
 ) -> Comparison:
-    """P(``better`` > ``worse``) on ``metric`` over ``targets`` (all shared ones if None)."""
+    """P(``better`` > ``worse``) on ``metric`` over ``targets`` (all shared ones if None),
+    replicates the unit; frames to 0.9 only where either method reached 0.9."""
+    if metric is FRAMES:
+        informative = informative_targets(scores, (better, worse), "frames_to_threshold")
+        targets = [t for t in (targets or informative) if t in informative]
     sign = 1.0 if metric.higher_is_better else -1.0
-
-    def by_target(method: str) -> dict[str, np.ndarray]:
-        mine = scores[scores["method"] == method]
-        if targets is not None:
-            mine = mine[mine["target"].isin(targets)]
-        values = {t: sign * g[metric.column].to_numpy(float) for t, g in mine.groupby("target")}
-        return {t: v[~np.isnan(v)] for t, v in values.items() if np.any(~np.isnan(v))}
-
-    x, y = by_target(better), by_target(worse)
+    x, y = (design(scores, m, metric.column, targets, sign) for m in (better, worse))
     shared = sorted(set(x) & set(y))
-    x, y = {t: x[t] for t in shared}, {t: y[t] for t in shared}
-    low, high = probability_of_improvement_ci(x, y, n_resamples, seed)
+    per_target, (effect, low, high) = improvement_with_ci(x, y, shared, n_resamples, seed)
+    lows, highs = [v[1] for v in per_target.values()], [v[2] for v in per_target.values()]
+    p_value, p_reverse, min_p = permutation_test(x, y, shared, seed=seed)
     return Comparison(
         better=better,
         worse=worse,
         metric=metric,
         n_targets=len(shared),
-        n_better=sum(v.size for v in x.values()),
-        n_worse=sum(v.size for v in y.values()),
-        p=probability_of_improvement(x, y),
+        n_replicates_better=len({r for t in shared for r in x[t]}),
+        n_replicates_worse=len({r for t in shared for r in y[t]}),
+        n_runs_better=sum(v.size for t in shared for v in x[t].values()),
+        n_runs_worse=sum(v.size for t in shared for v in y[t].values()),
+        effect=effect,
         ci_low=low,
         ci_high=high,
-        p_value=permutation_p_value(x, y, seed=seed),
-        p_value_reverse=permutation_p_value(y, x, seed=seed),
+        p_value=p_value,
+        p_value_reverse=p_reverse,
+        min_p=min_p,
+        targets_ci_low=min(lows, default=math.nan),
+        targets_ci_high=max(highs, default=math.nan),
     )
 
 
-def transfer_outcome(on_auc: Comparison, on_frames: Comparison) -> str:
-    """AUC decides; frames to 0.9 may only veto (module docstring)."""
-    if on_auc.outcome == HOLDS and on_frames.outcome != CONTRADICTED:
-        return HOLDS
-    if on_auc.outcome == CONTRADICTED and on_frames.outcome != HOLDS:
-        return CONTRADICTED
-    return UNDECIDED
+@dataclass(frozen=True)
+class ClaimTest:
+    """A claim's comparisons on its deciding metric, the frames checks, its p-values."""
+
+    claim: Claim
+    deciding: tuple[Comparison, ...]
+    checks: tuple[Comparison, ...]
+
+    @property
+    def p(self) -> float:
+        """Intersection-union: the largest comparison p (NaN if one has no data)."""
+        if not self.deciding or not all(c.has_data for c in self.deciding):
+            return math.nan
+        return max(c.p_value for c in self.deciding)
+
+    @property
+    def p_reverse(self) -> float:
+        """Union of k reversals: Bonferroni over the comparisons with data."""
+        tested = [c.p_value_reverse for c in self.deciding if c.has_data]
+        if not tested or math.isnan(self.p):
+            return math.nan
+        return min(1.0, len(self.deciding) * min(tested))
+
+    def verdict(self, p_holm: float, p_reverse_holm: float, alpha: float, margin: float) -> str:
+        """The module docstring's rule."""
+        if math.isnan(self.p):
+            return UNDECIDED
+        vetoed = any(c.reversed(alpha) for c in self.checks)
+        if p_holm <= alpha and all(c.ci_low > 0.5 for c in self.deciding) and not vetoed:
+            return REPRODUCED
+        behind = min(self.deciding, key=lambda c: c.p_value_reverse)
+        if p_reverse_holm <= alpha and behind.ci_high < 0.5:
+            return REVERSED
+        if all(c.equivalent(margin) for c in self.deciding):
+            return NO_DIFFERENCE
+        return UNDECIDED
 
 
-def claim_verdict(outcomes: Sequence[str]) -> str:
-    """All comparisons hold: reproduced; any contradicted: not reproduced; else undecided."""
-    if CONTRADICTED in outcomes:
-        return NOT_REPRODUCED
-    if outcomes and all(o == HOLDS for o in outcomes):
-        return REPRODUCED
-    return UNDECIDED
+def run_claim(
+    claim: Claim,
+    transfer: pd.DataFrame,
+    sources: pd.DataFrame,
+    targets: Sequence[str],
+    n_resamples: int,
+    seed: int,
+) -> ClaimTest:
+    deciding, checks = [], []
+    for better, worse in claim.pairs:
+        if claim.transfer:
+            deciding.append(compare(transfer, better, worse, AUC, targets, n_resamples, seed))
+            checks.append(compare(transfer, better, worse, FRAMES, targets, n_resamples, seed))
+        else:
+            deciding.append(compare(sources, better, worse, claim.metric, None, n_resamples, seed))
+    return ClaimTest(claim, tuple(deciding), tuple(checks))
 
 
 VERDICT_COLUMNS = (
@@ -269,13 +374,25 @@ VERDICT_COLUMNS = (
     "worse",
     "metric",
     "tasks",
-    "n_better",
-    "n_worse",
-    "p",
+    "n_replicates_better",
+    "n_replicates_worse",
+    "n_runs_better",
+    "n_runs_worse",
+    "effect",
     "ci_low",
     "ci_high",
     "p_value",
+    "p_value_reverse",
+    "targets_ci_low",
+    "targets_ci_high",
+    "min_p",
     "outcome",
+    "claim_p",
+    "claim_p_holm",
+    "claim_p_reverse",
+    "claim_p_reverse_holm",
+    "alpha",
+    "margin",
 )
 
 
@@ -285,45 +402,51 @@ def verdict_table(
     targets: Sequence[str] = HARD_TARGETS,
     n_resamples: int = N_RESAMPLES,
     seed: int = BOOTSTRAP_SEED,
+    alpha: float = ALPHA,
+    margin: float = MARGIN,
 ) -> pd.DataFrame:
-    """One row per (claim, comparison, metric) with the claim's verdict repeated on each.
-
-    ``transfer``: ``tables.transfer_scores``; ``sources``: ``source_scores``. Transfer
-    comparisons are over ``targets`` (the hard ones by default)."""
+    """One row per (claim, comparison, metric) with the claim's verdict and p-values repeated
+    on each. ``transfer``: ``tables.transfer_scores``; ``sources``: ``source_scores``.
+    Transfer comparisons are over ``targets`` (the hard ones by default)."""
+    tests = [run_claim(c, transfer, sources, targets, n_resamples, seed) for c in CLAIMS]
+    p_holm = holm([t.p for t in tests])
+    p_reverse_holm = holm([t.p_reverse for t in tests])
     rows = []
-    for claim in CLAIMS:
-        claim_rows, outcomes = [], []
-        for better, worse in claim.pairs:
-            if claim.transfer:
-                on_auc, on_frames = (
-                    compare(transfer, better, worse, m, targets, n_resamples, seed)
-                    for m in (AUC, FRAMES)
-                )
-                outcome = transfer_outcome(on_auc, on_frames)
-                found = [(on_auc, outcome), (on_frames, on_frames.outcome)]
-            else:
-                single = compare(sources, better, worse, claim.metric, None, n_resamples, seed)
-                outcome = single.outcome
-                found = [(single, outcome)]
-            outcomes.append(outcome)
-            for comparison, shown in found:
-                claim_rows.append(
+    for test, adjusted, adjusted_reverse in zip(tests, p_holm, p_reverse_holm, strict=True):
+        verdict = test.verdict(adjusted, adjusted_reverse, alpha, margin)
+        paired = zip(test.deciding, test.checks or [None] * len(test.deciding), strict=True)
+        for deciding, check in paired:
+            for comparison in (deciding, check):
+                if comparison is None:
+                    continue
+                rows.append(
                     {
-                        "claim": claim.text,
-                        "where": claim.where,
-                        "better": better,
-                        "worse": worse,
+                        "claim": test.claim.text,
+                        "verdict": verdict,
+                        "where": test.claim.where,
+                        "better": comparison.better,
+                        "worse": comparison.worse,
                         "metric": comparison.metric.label,
                         "tasks": comparison.n_targets,
-                        "n_better": comparison.n_better,
-                        "n_worse": comparison.n_worse,
-                        "p": comparison.p,
+                        "n_replicates_better": comparison.n_replicates_better,
+                        "n_replicates_worse": comparison.n_replicates_worse,
+                        "n_runs_better": comparison.n_runs_better,
+                        "n_runs_worse": comparison.n_runs_worse,
+                        "effect": comparison.effect,
                         "ci_low": comparison.ci_low,
                         "ci_high": comparison.ci_high,
                         "p_value": comparison.p_value,
-                        "outcome": shown,
+                        "p_value_reverse": comparison.p_value_reverse,
+                        "targets_ci_low": comparison.targets_ci_low,
+                        "targets_ci_high": comparison.targets_ci_high,
+                        "min_p": comparison.min_p,
+                        "outcome": comparison.outcome(alpha, margin),
+                        "claim_p": test.p,
+                        "claim_p_holm": adjusted,
+                        "claim_p_reverse": test.p_reverse,
+                        "claim_p_reverse_holm": adjusted_reverse,
+                        "alpha": alpha,
+                        "margin": margin,
                     }
                 )
-        verdict = claim_verdict(outcomes)
-        rows += [{**row, "verdict": verdict} for row in claim_rows]
-    return pd.DataFrame(rows, columns=VERDICT_COLUMNS)
+    return pd.DataFrame(rows, columns=list(VERDICT_COLUMNS))
