@@ -33,10 +33,11 @@ REPLICATES, SEEDS, SOURCE_SEEDS = 2, 2, 2
 BUDGET, EVAL_EVERY, UPDATE = 8192, 2048, 1024
 SOURCE_FRAMES = 4096
 #: Final success per (method, target) before the replicate and seed offsets.
+#: Replicates of infodist and sparse overlap on key, so its P(X > Y) has a real interval.
 LEVEL = {
-    ("infodist", "multiroom_key"): 0.95,
+    ("infodist", "multiroom_key"): 0.91,
     ("infodist", "multiroom_lava"): 0.5,
-    ("sparse", "multiroom_key"): 0.85,
+    ("sparse", "multiroom_key"): 0.89,
     ("sparse", "multiroom_lava"): 0.6,
     ("random", "multiroom_key"): 0.1,
     ("random", "multiroom_lava"): 0.0,

@@ -136,17 +136,18 @@ def test_holm_by_hand():
 
 
 def test_no_target_is_trimmed_away_from_the_aggregate():
-    """One target's scores all above the others' (results/study's key): a pooled IQM would cut
-    the low target's replicates; the mean of per-target IQMs keeps it, and moves with it."""
-    key = {r: np.array([0.70 + 0.01 * r]) for r in range(4)}
-    lava = {r: np.array([0.10 + 0.01 * r]) for r in range(4)}
-    per_target, overall = iqm_with_ci({"key": key, "lava": lava}, n_resamples=200)
-    assert overall[0] == pytest.approx((per_target["key"][0] + per_target["lava"][0]) / 2)
-    assert per_target["lava"][0] == pytest.approx(0.115)  # its middle two replicates
-    worse = {r: v - 0.1 for r, v in lava.items()}
-    _, moved = iqm_with_ci({"key": key, "lava": worse}, n_resamples=200)
-    assert moved[0] == pytest.approx(overall[0] - 0.05)
+    """Four targets of four replicates, every key score above every other target's
+    (results/study's key): an IQM over the pooled 16 scores cuts key's four and the lowest
+    target's four, so it ignores both; the mean of per-target IQMs keeps and moves with each."""
+    levels = {"key": 0.7, "box": 0.5, "lava": 0.3, "n3_lava": 0.1}
+    data = {t: {r: np.array([v + 0.01 * r]) for r in range(4)} for t, v in levels.items()}
+    per_target, overall = iqm_with_ci(data, n_resamples=200)
+    assert per_target["key"][0] == pytest.approx(0.715)  # its middle two replicates
+    assert overall[0] == pytest.approx(np.mean([per_target[t][0] for t in levels]))
     assert overall[1] <= overall[0] <= overall[2]
+    for target in ("key", "n3_lava"):  # the targets a pooled trim would drop
+        moved = {**data, target: {r: v + 0.08 for r, v in data[target].items()}}
+        assert iqm_with_ci(moved, n_resamples=200)[1][0] == pytest.approx(overall[0] + 0.02)
 
 
 def test_the_improvement_aggregate_is_the_mean_over_targets():

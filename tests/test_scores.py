@@ -10,6 +10,7 @@ import pytest
 
 from infodist.runs.scores import (
     auc,
+    auc_over_budget,
     iqm,
     permutation_p_value,
     probability_of_improvement,
@@ -34,6 +35,20 @@ def test_auc_by_hand():
     assert auc(frames, success) == pytest.approx((5 + 20) / 30)
     assert auc([100], [0.3]) == pytest.approx(0.3)
     assert np.isnan(auc([], []))
+
+
+def test_auc_over_budget_by_hand():
+    """Mean success over [0, budget]: past the budget cut off, before the first evaluation
+    held at its value, a NaN evaluation a failure."""
+    assert auc_over_budget([0, 10], [0.0, 1.0], 10) == pytest.approx(0.5)
+    # evaluated to 15 of a 10-frame budget: the curve is cut at 10 (success 0.8 there)
+    assert auc_over_budget([0, 5, 15], [0.0, 0.6, 1.0], 10) == pytest.approx(
+        (5 * 0.3 + 5 * 0.7) / 10
+    )
+    # first evaluated at 4: 0.5 held over [0, 4]; not divided by the evaluated span (6)
+    assert auc_over_budget([4, 10], [0.5, 1.0], 10) == pytest.approx((4 * 0.5 + 6 * 0.75) / 10)
+    assert auc_over_budget([0, 10], [np.nan, 1.0], 10) == pytest.approx(0.5)
+    assert np.isnan(auc_over_budget([], [], 10)) and np.isnan(auc_over_budget([0], [1], 0))
 
 
 def test_stratified_bootstrap_ci_contains_iqm_and_is_reproducible():

@@ -15,6 +15,9 @@ from infodist import report
 from infodist.runs import export
 from infodist.runs.checks import RunsRefused
 from infodist.runs.export import ExportCollision
+from infodist.runs.provenance import annotate
+from infodist.runs.read import collect_runs, split_runs
+from infodist.runs.tables import transfer_scores
 from tests import study2_fixture as fixture
 
 FIGURES = (
@@ -49,6 +52,7 @@ def test_the_committed_fixture_is_the_export_of_its_runs(raw, tmp_path):
     assert files_under(tmp_path / "exported") == files_under(fixture.RUNS)
     sizes = sum(len(b) for b in files_under(fixture.RUNS).values())
     assert sizes < 60_000  # 24 transfers and 8 source stages: about 1.2 kB a run
+    assert export.main(["--help"]) == 0
 
 
 def test_the_report_reproduces_the_committed_outputs_byte_for_byte(tmp_path):
@@ -80,7 +84,17 @@ def test_what_the_fixture_shows(tmp_path):
     assert run_report(fixture.RUNS, tmp_path / "out") == 0
     results = pd.read_csv(tmp_path / "out" / "results.csv").set_index(["method", "target"])
     lava = results.loc[("random", "multiroom_lava")]
-    assert (lava["n_replicates"], lava["n_seeds"], lava["final_success_min"]) == (2, 4, 0.0)
+    assert (lava["n_replicates"], lava["n_seeds"]) == (2, 4)
+    transfer, _ = split_runs(annotate(collect_runs(fixture.RUNS), fixture.RUNS))
+    scores = transfer_scores(transfer).set_index(["method", "target", "replicate", "seed"])
+    broken = scores.loc[fixture.NAN_RUN]  # its evaluations are NaN: a failure, scored
+    assert (broken["auc"], broken["final_success"]) == (0.0, 0.0)
+    # replicates that overlap give an interval, so the committed CSVs pin the bootstrap too
+    improvement = pd.read_csv(tmp_path / "out" / "improvement.csv").set_index(
+        ["method", "baseline", "metric", "target"]
+    )
+    key = improvement.loc[("infodist", "sparse", "auc", "multiroom_key")]
+    assert key["ci_low"] < key["prob_improvement"] == 0.75 < key["ci_high"]
     verdicts = pd.read_csv(tmp_path / "out" / "verdicts.csv")
     rank = verdicts[verdicts["metric"] == "effective rank at the end of the stage"].iloc[0]
     assert (rank["n_replicates_better"], rank["n_replicates_worse"]) == (4, 4)  # source seeds

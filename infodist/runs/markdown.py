@@ -307,8 +307,9 @@ def verdicts_markdown(verdicts: pd.DataFrame) -> list[str]:
         "comparison's CI below 0.5; *no difference*: every CI within 0.5 +- the margin, over "
         "the targets and on each; else "
         "*undecided*. Source-stage claims take each source seed as a unit. With n v m "
-        "units the smallest p is 1 / C(n + m, n) (`min_p` in `verdicts.csv`): 0.0040 at "
-        "5 v 5 replicates, so Holm over more than 12 claims cannot reach 0.05 there.",
+        "units the smallest p is 1 / C(n + m, n) (`min_p` in `verdicts.csv`; 0.0040 at 5 v "
+        "5 replicates), and Holm's first step needs it times the number of claims tested "
+        "to be <= alpha.",
         "",
     ]
     return lines
