@@ -72,7 +72,12 @@ from infodist.runs.files import (
     SUMMARY_NAME,
 )
 from infodist.runs.markdown import write_markdown
-from infodist.runs.provenance import VISITS_PER_STEP, annotate, note_unconfigured
+from infodist.runs.provenance import (
+    VISITS_PER_STEP,
+    annotate,
+    note_rank_records,
+    note_unconfigured,
+)
 from infodist.runs.read import (
     GIF_DIRNAME,
     REPORT_DIRNAME,
@@ -129,6 +134,7 @@ def make_report(
     transfer, sources = split_runs(annotate(runs, root))
     refuse_unscorable(transfer, sources)
     note_unconfigured([*transfer, *sources])
+    note_rank_records(sources)
     out.mkdir(parents=True, exist_ok=True)
     written: list[str] = []
     table = improvement = None

@@ -279,6 +279,22 @@ def note_unconfigured(runs: Sequence[Run]) -> None:
         )
 
 
+def note_rank_records(sources: Sequence[Run]) -> None:
+    """Say which source stages' final rank is not the end of their stage (trained before the
+    final checkpoint recorded it): the last logged value stands in, frames named."""
+    stale = [
+        r
+        for r in sources
+        if (r.summary.get("feature_rank_end") or {}).get("measured", "").startswith("last logged")
+    ]
+    if stale:
+        example = stale[0].summary["feature_rank_end"]["measured"]
+        note(
+            f"{len(stale)} source stages have no end-of-stage rank record ({FEATURE_RANK_NAME}): "
+            f"their final rank is the last logged one (e.g. {example})"
+        )
+
+
 __all__ = [
     "EXPORT_FORMAT",
     "VISITS_PER_STEP",
