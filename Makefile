@@ -45,8 +45,9 @@ reproduce-small: $(STAMP)
 	PY=$(PY) bash scripts/reproduce_small.sh
 
 ## study2 (results/study2/PLAN.md): every run of the plan from a worktree of its pinned
-## STUDY2_REV (.study2/code), on its BACKEND, then the export and the report; resumable
-## (rerun to continue), STUDY2_HOURS=2.5 stops between steps before the sitting's end.
+## STUDY2_REV (.study2/code), on its BACKEND, each finished step exported to
+## results/study2/runs (commit it: a fresh machine skips what is there), then the report;
+## resumable (rerun to continue), STUDY2_HOURS=2.5 stops between steps before the sitting's end.
 ## Refuses to start while PLAN.md's STUDY2_REV or BACKEND, or the lava budgets, are TBD.
 study2: $(STAMP)
 	$(PY) -m scripts.study2

@@ -6,27 +6,41 @@ The study spans several sittings while main keeps changing, so the training neve
 this checkout: the driver checks the packages against results/study2/constraints.txt, then
 runs every ``python -m infodist.train`` multirun from a git worktree of the revision PLAN.md
 pins (``STUDY2_REV=``; created at ``.study2/code`` if missing, refused if it is at another
-commit or has local changes), on the backend PLAN.md names (``BACKEND=``). It refuses to start
-while either is ``TBD``, or while the pinned revision's lava budgets are (the pilot decides
-them). The export and the report come from this checkout (``infodist.runs.export``,
-``infodist.report``), after the last run.
+commit or has local changes), on the backend PLAN.md names (``BACKEND=``), source stages
+included (one backend for the whole study). It refuses to start while either is ``TBD``, or
+while the pinned revision's lava budgets are (the pilot decides them).
 
-Steps (``scripts/study2_design.py``) run replicate-major; a finished step is skipped (and the
-launchers skip finished runs and resume killed ones from their checkpoints, the stage cache
-its stages), so rerunning continues. A sitting stops cleanly *between* steps: a step starts
-only if its estimate (``scripts/study2_cost.py``, scaled by how this sitting's steps compared
-with theirs) ends before ``STUDY2_HOURS``. Progress after every step: runs done / total and
-the CPU-hours the runs so far took.
+Steps (``scripts/study2_design.py``) run replicate-major. Each sitting starts on a fresh
+machine: only what is committed survives, not runs/ or the stage cache. So a step is done
+when its runs are in runs/study2 *or* in the committed export results/study2/runs
+(``infodist.runs.export``'s layout; a transfer counts when its summary's frames reach its
+budget, a source job when its 3 source seeds' summaries reach theirs). After every finished
+step the driver exports that step's runs (the whole export into a temporary directory, then
+that step's run directories copied over: the committed ones are replaced, never merged) and
+prints a line telling the operator to commit results/study2/runs. A step that is pending while
+its replicate's source stages are exported but not in this machine's cache first retrains
+those sources: deterministic (same seed, same config, same numbers), and checked: a retrained
+source whose summary differs from the exported one stops the sitting. The launchers skip
+finished runs and resume killed ones from their checkpoints, the stage cache its stages, so
+rerunning continues. A sitting stops cleanly *between* steps: a step (with the sources it
+retrains) starts only if its estimate (``scripts/study2_cost.py``, scaled by how this
+sitting's steps compared with theirs) ends before ``STUDY2_HOURS``. Progress after every step:
+runs done / total and the CPU-hours the runs on this machine took. The report comes from this
+checkout (``infodist.report``, reading only the export), after the last step.
 """
 
 from __future__ import annotations
 
 import importlib.metadata
+import json
+import math
 import os
 import platform
 import re
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -39,8 +53,13 @@ from scripts.study2_cost import step_cost
 from scripts.study2_design import (
     ROBUSTNESS_ENTROPY,
     SOURCE_ONLY,
+    SOURCE_ORDER,
+    Run,
     Step,
     population_size,
+    source_budget,
+    source_seeds,
+    source_step,
     steps,
 )
 from scripts.study_cpu_time import stage_seconds
@@ -50,6 +69,11 @@ PLAN = ROOT / "results" / "study2" / "PLAN.md"
 CONSTRAINTS = ROOT / "results" / "study2" / "constraints.txt"
 WORKTREE = ROOT / ".study2" / "code"
 RUNS = Path(os.environ.get("STUDY2_RUNS", ROOT / "runs" / "study2"))
+#: What each session commits: the export of the main runs (``RESULTS / "runs"``) and of the
+#: robustness runs (``RESULTS / "robustness" / "runs"``), and the reports beside them.
+RESULTS = ROOT / "results" / "study2"
+#: Summary keys a retrained source must reproduce exactly (its exported twin's).
+SAME_SOURCE_KEYS = ("frames", "final_success", "final_return", "frames_to_threshold")
 PLACEHOLDER = "TBD"
 BACKENDS = ("gym", "batched")
 #: The env every source job names (stage=source trains only the source env; any target does).
@@ -206,7 +230,7 @@ def command(step: Step, backend: str, runs: Path = RUNS) -> list[str]:
             f"hydra.sweep.dir={runs / 'main' / 'sources'}",
             f"hydra.sweep.subdir={SUBDIR_SOURCE}",
         ]
-    where = runs / ("robustness" if step.kind == "robustness" else "main") / "transfers"
+    where = runs / group(step) / "transfers"
     extra = [f"+curriculum.transfer_ppo.entropy_coef={ROBUSTNESS_ENTROPY}"]
     return [
         *common,
@@ -223,17 +247,162 @@ def command(step: Step, backend: str, runs: Path = RUNS) -> list[str]:
     ]
 
 
+def group(step: Step) -> str:
+    """The run tree a step's runs belong to: ``main`` or ``robustness``."""
+    return "robustness" if step.kind == "robustness" else "main"
+
+
 def run_dirs(step: Step, runs: Path = RUNS) -> list[Path]:
     """Where the step's finished runs leave their marker (summary.json or sources.json)."""
     if step.kind == "sources":
         return [runs / "main" / "sources" / r.method / f"r{r.replicate}" for r in step.runs]
-    where = runs / ("robustness" if step.kind == "robustness" else "main") / "transfers"
+    where = runs / group(step) / "transfers"
     return [where / r.method / r.target / f"r{r.replicate}" / f"seed{r.seed}" for r in step.runs]
 
 
 def done_runs(step: Step, runs: Path = RUNS) -> int:
+    """The step's runs finished on this machine (runs/study2)."""
     marker = "sources.json" if step.kind == "sources" else "summary.json"
     return sum((d / marker).exists() for d in run_dirs(step, runs))
+
+
+def export_root(step: Step, results: Path = RESULTS) -> Path:
+    """The committed export a step's runs go to (``infodist.runs.export``'s DEST)."""
+    return results / "runs" if group(step) == "main" else results / "robustness" / "runs"
+
+
+def exported_dirs(run: Run, dest: Path) -> list[Path]:
+    """Every exported run directory ``run`` stands for: a transfer's DEST/<method>/<target>/
+    r<replicate>/seed<seed>; a source job's DEST/<method>/source/seed<s>, one for each of its
+    replicate's source seeds."""
+    if run.target is None:
+        return [
+            dest / run.method / "source" / f"seed{seed}" for seed in source_seeds(run.replicate)
+        ]
+    return [dest / run.method / run.target / f"r{run.replicate}" / f"seed{run.seed}"]
+
+
+def run_budget(run: Run, budgets: dict[str, int]) -> int | None:
+    """The frames a finished run reached at least: a source seed's source budget, a
+    transfer's target budget (None: unknown target, never counted as exported)."""
+    return source_budget(run.method) if run.target is None else budgets.get(run.target)
+
+
+def summary_frames(run_dir: Path) -> int | None:
+    """The frames a run's summary.json reports (None: no readable summary)."""
+    try:
+        return int(json.loads((run_dir / "summary.json").read_text())["frames"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def exported_runs(step: Step, budgets: dict[str, int], results: Path = RESULTS) -> int:
+    """The step's runs already in the committed export: every summary a run stands for
+    present, its frames reaching the run's budget."""
+    dest, count = export_root(step, results), 0
+    for run in step.runs:
+        budget = run_budget(run, budgets)
+        frames = [summary_frames(d) for d in exported_dirs(run, dest)]
+        count += budget is not None and all(f is not None and f >= budget for f in frames)
+    return count
+
+
+def run_export(src: Path, dest: Path) -> int:
+    """``python -m infodist.runs.export SRC DEST`` from this checkout; its exit status."""
+    cmd = [sys.executable, "-m", "infodist.runs.export", str(src), str(dest)]
+    return subprocess.run(cmd, cwd=ROOT).returncode
+
+
+def export_step(
+    step: Step,
+    exporter: Callable[[Path, Path], int],
+    runs: Path = RUNS,
+    results: Path = RESULTS,
+) -> bool:
+    """Exports a finished step's runs into the committed export: ``exporter`` (the export
+    CLI) writes the whole run tree into a temporary directory, then each of this step's run
+    directories replaces its committed copy. Nothing else there is touched, so the result is
+    the same whether the export CLI is incremental or not. False (with a message) when the
+    export failed or left some of the step's runs out."""
+    dest = export_root(step, results)
+    with tempfile.TemporaryDirectory(prefix="study2-export-") as parent:
+        tmp = Path(parent) / "runs"  # not there yet, as a first export's DEST
+        code = exporter(runs / group(step), tmp)
+        if code != 0:
+            print(f"study2: the export of {step.name} failed (exit {code}); rerun", flush=True)
+            return False
+        missing = []
+        for run in step.runs:
+            for run_dir in exported_dirs(run, dest):
+                fresh = tmp / run_dir.relative_to(dest)
+                if not (fresh / "summary.json").exists():
+                    missing.append(str(run_dir.relative_to(dest)))
+                    continue
+                if run_dir.exists():
+                    shutil.rmtree(run_dir)
+                run_dir.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copytree(fresh, run_dir)
+    if missing:
+        print(
+            f"study2: the export left out {len(missing)} run(s) of {step.name}: "
+            f"{', '.join(missing[:5])}; stopping",
+            flush=True,
+        )
+        return False
+    print(
+        f"study2: {step.name} exported to {dest}; commit it now (git add {dest} && git "
+        "commit): runs/ does not survive this machine",
+        flush=True,
+    )
+    return True
+
+
+def sources_to_retrain(
+    step: Step, budgets: dict[str, int], runs: Path = RUNS, results: Path = RESULTS
+) -> Step | None:
+    """The source jobs a pending step needs that were skipped as exported and so are not on
+    this machine (runs/study2, its cache): the step's methods with a source stage, or None."""
+    if step.kind == "sources":
+        return None
+    methods = {run.method for run in step.runs}
+    needed = source_step(step.replicate, [m for m in SOURCE_ORDER if m in methods])
+    here = done_runs(needed, runs) == len(needed.runs)
+    if here or exported_runs(needed, budgets, results) < len(needed.runs):
+        return None
+    return needed
+
+
+def same_value(ours: object, theirs: object) -> bool:
+    """Equal, numbers to 1e-4 (the compact export may round what it copies)."""
+    if isinstance(ours, int | float) and isinstance(theirs, int | float):
+        return math.isclose(ours, theirs, rel_tol=1e-6, abs_tol=1e-4)
+    return ours == theirs
+
+
+def retrained_like_exported(step: Step, runs: Path = RUNS, results: Path = RESULTS) -> bool:
+    """Retrained sources reproduce the exported ones: each source seed's summary (from the
+    job's sources.json) matches the export's on ``SAME_SOURCE_KEYS`` (those both hold)."""
+    dest, differ = export_root(step, results), []
+    for run, run_dir in zip(step.runs, run_dirs(step, runs), strict=True):
+        local = json.loads((run_dir / "sources.json").read_text())["all"]
+        by_seed = {int(summary["seed"]): summary for summary in local}
+        for exported_dir in exported_dirs(run, dest):
+            seed = int(exported_dir.name.removeprefix("seed"))
+            if seed not in by_seed:
+                differ.append(f"{run.method} seed {seed} not retrained")
+                continue
+            theirs = json.loads((exported_dir / "summary.json").read_text())
+            ours = by_seed[seed]
+            for key in SAME_SOURCE_KEYS:
+                if key in theirs and key in ours and not same_value(ours[key], theirs[key]):
+                    differ.append(f"{run.method} seed {seed} {key} {ours[key]} != {theirs[key]}")
+    if differ:
+        print(
+            f"study2: the retrained {step.name} differ from the export ({'; '.join(differ[:5])}"
+            "): the replicate's next transfers would start from other sources; stopping",
+            flush=True,
+        )
+    return not differ
 
 
 def cpu_hours(runs: Path = RUNS) -> float:
@@ -244,24 +413,39 @@ def cpu_hours(runs: Path = RUNS) -> float:
 
 @dataclass
 class Sitting:
-    """The time-limited loop over the steps; ``launch`` runs one step's command."""
+    """The time-limited loop over the steps; ``launch`` runs one step's command, ``exporter``
+    the export CLI (``run_export``) into a directory, ``budgets`` the transfer budgets."""
 
     plan: Sequence[Step]
     estimate: Callable[[Step], float]
     launch: Callable[[Step], int]
     hours: float
+    budgets: dict[str, int]
+    results: Path
+    exporter: Callable[[Path, Path], int]
     runs: Path = RUNS
     clock: Callable[[], float] = time.monotonic
 
+    def finished(self, step: Step) -> int:
+        """The step's runs done here or already in the export."""
+        local = done_runs(step, self.runs)
+        return max(local, exported_runs(step, self.budgets, self.results))
+
     def run(self) -> bool:
-        """Runs what fits; True when every step is finished."""
+        """Runs what fits; True when every step is finished and exported."""
         start, spent, estimated = self.clock(), 0.0, 0.0
         total = sum(len(s.runs) for s in self.plan)
         for step in self.plan:
-            if done_runs(step, self.runs) == len(step.runs):
+            if exported_runs(step, self.budgets, self.results) == len(step.runs):
                 continue
+            if done_runs(step, self.runs) == len(step.runs):  # finished, not yet exported
+                if not export_step(step, self.exporter, self.runs, self.results):
+                    return False
+                continue
+            retrain = sources_to_retrain(step, self.budgets, self.runs, self.results)
+            todo = [retrain, step] if retrain else [step]
             scale = max(1.0, spent / estimated) if estimated else 1.0
-            guess = self.estimate(step) * scale
+            guess = sum(self.estimate(s) for s in todo) * scale
             elapsed = self.clock() - start
             if elapsed + guess > self.hours * 3600:
                 print(
@@ -271,31 +455,39 @@ class Sitting:
                     flush=True,
                 )
                 return False
-            began = self.clock()
-            code = self.launch(step)
-            spent, estimated = spent + self.clock() - began, estimated + self.estimate(step)
-            done = sum(done_runs(s, self.runs) for s in self.plan)
-            sitting_h = (self.clock() - start) / 3600
-            print(
-                f"study2: {step.name} exit {code}; runs done {done} / {total}; CPU-hours so "
-                f"far {cpu_hours(self.runs):.2f}; this sitting {sitting_h:.2f} h",
-                flush=True,
-            )
-            if done_runs(step, self.runs) < len(step.runs):
-                print(f"study2: {step.name} left runs unfinished; rerun to resume", flush=True)
+            for part in todo:
+                if part is retrain:
+                    print(
+                        f"study2: retraining {part.name} (exported, not in this machine's "
+                        f"cache; {step.name} needs them)",
+                        flush=True,
+                    )
+                began = self.clock()
+                code = self.launch(part)
+                spent, estimated = spent + self.clock() - began, estimated + self.estimate(part)
+                done = sum(self.finished(s) for s in self.plan)
+                sitting_h = (self.clock() - start) / 3600
+                print(
+                    f"study2: {part.name} exit {code}; runs done {done} / {total}; CPU-hours "
+                    f"on this machine {cpu_hours(self.runs):.2f}; this sitting {sitting_h:.2f} h",
+                    flush=True,
+                )
+                if done_runs(part, self.runs) < len(part.runs):
+                    print(f"study2: {part.name} left runs unfinished; rerun to resume", flush=True)
+                    return False
+                if part is retrain and not retrained_like_exported(part, self.runs, self.results):
+                    return False
+            if not export_step(step, self.exporter, self.runs, self.results):
                 return False
         return True
 
 
-def report(runs: Path = RUNS) -> None:
-    """Export and report from this checkout (its code, not the pinned one's)."""
-    out = ROOT / "results" / "study2"
-    for src, dest in ((runs / "main", out), (runs / "robustness", out / "robustness")):
-        for cmd in (
-            ["infodist.runs.export", str(src), str(dest / "runs")],
-            ["infodist.report", str(dest / "runs"), "--out", str(dest)],
-        ):
-            subprocess.run([sys.executable, "-m", *cmd], cwd=ROOT, check=True)
+def report(results: Path = RESULTS) -> None:
+    """The report from this checkout (its code, not the pinned one's), reading only the
+    committed export: every step was exported when it finished."""
+    for out in (results, results / "robustness"):
+        cmd = [sys.executable, "-m", "infodist.report", str(out / "runs"), "--out", str(out)]
+        subprocess.run(cmd, cwd=ROOT, check=True)
 
 
 def main() -> None:
@@ -316,6 +508,9 @@ def main() -> None:
                 estimate=lambda step: step_cost(step, budgets, backend)[0],
                 launch=lambda step: subprocess.run(command(step, backend), cwd=WORKTREE).returncode,
                 hours=hours,
+                budgets=budgets,
+                results=RESULTS,
+                exporter=run_export,
             )
             if sitting.run():
                 report()

@@ -1,14 +1,20 @@
 """study2's cost before it runs: every run of scripts/study2_design.py, its frames, and its
-wall time on this 2-core VM for both backends, from the committed throughput figures.
+wall time on this 2-core VM for both backends, from the committed throughput figures. The
+whole study runs on one backend: the source stages run on the study's BACKEND too.
 
-    python -m scripts.study2_cost [--replicates 8] [--lava 600000] [--n3-lava 800000]
+    python -m scripts.study2_cost [--replicates 8] [--hard-seeds 3] [--lava 600000]
+                                  [--n3-lava 800000]
 
 Rates (frames per second per core; results/throughput/bench_2026-12-18.md, docs/benchmarks.md):
 
-* source stages (always gym, 2 solo jobs on 2 cores): 8,333 / 2 = 4,167 for sparse, times a
-  method factor: infodist 0.70 (results/infodist_reward/levers.md: 0.69-0.72x), the 7x7
-  InfODist variants 0.88 (levers.md: 0.844-0.914x), the others assumed (explore's roll-in
-  collects through TorchRL's Collector: 0.8; distill's and capacity's extra loss terms: 0.9);
+* source stages (2 solo jobs on 2 cores, on the study's backend): gym 8,333 / 2 = 4,167 for
+  sparse; batched 4,167 x 1.15 = 4,791 (the bench: one default training on the batched
+  engine runs at 1.15x the gym loop; source stages cannot pool, so the populations' 1.71x does
+  not apply). Times a method factor, the same on both backends (InfODist's full-grid
+  observation is cheap on the batched engine, so its gym factor is kept, if anything
+  pessimistic): infodist 0.70 (results/infodist_reward/levers.md: 0.69-0.72x), the 7x7
+  InfODist variants 0.88 (levers.md: 0.844-0.914x), the others assumed (explore's roll-in:
+  0.8; distill's and capacity's extra loss terms: 0.9);
 * transfers in stacked populations, 1 per core: gym 10,937 / 2 = 5,469, batched 18,421 / 2 =
   9,211 (the bench's training rows, no evaluation);
 * what a run spends outside training (planning, setup, evaluations): ``bash
@@ -17,7 +23,8 @@ Rates (frames per second per core; results/throughput/bench_2026-12-18.md, docs/
   evaluating 100 episodes every 25k frames plus at its start and end, a source stage 200
   every 20,480 frames plus its end;
 * InfODist's 2,000 demonstrations: 300 s per source seed (scripts/demo_frames.py replayed
-  ~25k teacher steps in ~5 CPU-minutes on this VM, shared), the 7x7 variants' 200: 30 s.
+  ~25k teacher steps in ~5 CPU-minutes on this VM, shared), the 7x7 variants' 200: 30 s,
+  on either backend (not measured on the batched engine).
 
 "Slow day": x1.7, the ratio between these rates and what results/study's own transfers ran at
 (1,816 frames per CPU-second in gym populations, evaluations included, against ~2,970 here
@@ -39,15 +46,20 @@ from scripts.study2_design import (
     METHODS,
     PILOT_REPLICATE,
     REPLICATES,
+    SEED_BLOCK,
     SOURCE_ORDER,
     Step,
     population_size,
+    source_budget,
+    source_step,
     steps,
 )
 
 BATCH = 2048
 WORKERS = 2
-SOURCE_RATE = 8_333 / 2
+#: One solo training on the batched engine: 1.15x the gym loop (bench_2026-12-18.md).
+BATCHED_SOLO = 1.15
+SOURCE_RATE = {"gym": 8_333 / 2, "batched": 8_333 / 2 * BATCHED_SOLO}
 TRANSFER_RATE = {"gym": 10_937 / 2, "batched": 18_421 / 2}
 EPISODE_S = {"gym": 41.3 / 1_200, "batched": 5.7 / 1_200}
 METHOD_SPEED = {
@@ -60,8 +72,6 @@ METHOD_SPEED = {
 }
 DEMO_S = {"infodist": 300.0, "infodist_paper": 30.0}
 SLOW_DAY = 1.7
-SOURCE_FRAMES = {"sparse_matched": 425_984}
-SOURCE_BUDGET = 200_000
 TEACHER_BUDGET = 200_000
 DEMO_FRAMES = {"infodist": 25_000, "infodist_paper": 2_500}
 NEEDS_TEACHER = ("infodist", "infodist_paper", "infodist_control", "explore")
@@ -87,16 +97,18 @@ def makespan(durations: Sequence[float], workers: int = WORKERS) -> float:
     return max(free)
 
 
-def source_seconds(method: str, teacher: bool) -> tuple[float, int]:
-    """(CPU seconds, env frames) of one source seed of ``method``, its teacher if it trains it."""
-    frames = trained(SOURCE_FRAMES.get(method, SOURCE_BUDGET))
+def source_seconds(method: str, teacher: bool, backend: str) -> tuple[float, int]:
+    """(CPU seconds, env frames) of one source seed of ``method`` on ``backend``, its teacher
+    if it trains it."""
+    rate, episode = SOURCE_RATE[backend], EPISODE_S[backend]
+    frames = trained(source_budget(method))
     evals = (frames // 20_480 + 1) * 200
-    cpu = frames / (SOURCE_RATE * METHOD_SPEED.get(method, 1.0)) + evals * EPISODE_S["gym"]
+    cpu = frames / (rate * METHOD_SPEED.get(method, 1.0)) + evals * episode
     cpu += DEMO_S.get(method, 0.0)
     spent = frames + DEMO_FRAMES.get(method, 0)
     if teacher:
         t = trained(TEACHER_BUDGET)
-        cpu += t / SOURCE_RATE + (t // 20_480 + 1) * 200 * EPISODE_S["gym"]
+        cpu += t / rate + (t // 20_480 + 1) * 200 * episode
         spent += t
     return cpu, spent
 
@@ -111,11 +123,13 @@ def step_cost(step: Step, budgets: dict[str, int], backend: str) -> tuple[float,
     """(wall s, CPU s, env frames) of one step."""
     if step.kind == "sources":
         jobs, frames = [], 0
-        for method in SOURCE_ORDER:
-            teacher = method == "infodist"  # the first job that needs them trains them
-            cpu, spent = source_seconds(method, teacher)
-            jobs.append(3 * cpu)
-            frames += 3 * spent
+        methods = [run.method for run in step.runs]
+        first = next((m for m in methods if m in NEEDS_TEACHER), None)
+        for method in methods:
+            # The first job that needs the replicate's teachers trains them.
+            cpu, spent = source_seconds(method, method == first, backend)
+            jobs.append(SEED_BLOCK * cpu)
+            frames += SEED_BLOCK * spent
         return makespan(jobs), sum(jobs), frames
     budget = trained(budgets[step.target])
     size = population_size(len(step.runs))
@@ -130,7 +144,7 @@ def pilot_cost(backend: str, budget: int = 1_200_000, seeds: int = 3) -> tuple[f
     explore on lava and n3_lava, ``seeds`` each, ``budget`` frames. The population launcher
     trains the sources while planning, one after the other; then two populations of
     ``seeds`` runs, one per core."""
-    cpu_src, frames_src = source_seconds("explore", True)
+    cpu_src, frames_src = source_seconds("explore", True, backend)
     per_run = transfer_seconds(trained(budget), backend)
     wall = 3 * cpu_src + seeds * per_run
     return wall, 3 * frames_src + 2 * seeds * trained(budget)
@@ -157,6 +171,7 @@ def summary(replicates: int, budgets: dict[str, int], hard_seeds: int = HARD_SEE
             n_runs = sum(len(s.runs) for s in chosen)
         cost = {b: [step_cost(s, budgets, b) for s in chosen] for b in totals}
         frames = sum(c[2] for c in cost["gym"])
+        assert frames == sum(c[2] for c in cost["batched"])
         walls = {b: sum(c[0] for c in cost[b]) / 3600 for b in totals}
         for b in totals:
             totals[b] += walls[b]
@@ -190,15 +205,25 @@ def summary(replicates: int, budgets: dict[str, int], hard_seeds: int = HARD_SEE
         f"{sittings['batched']} ({slow['batched']}).",
     ]
     per_replicate = {
-        b: sum(
-            step_cost(s, budgets, b)[0] for s in plan if s.replicate == 0 and s.kind != "robustness"
-        )
-        / 3600
-        for b in totals
+        b: sum(step_cost(s, budgets, b)[0] for s in plan if s.replicate == 0) / 3600 for b in totals
     }
     lines.append(
-        f"One replicate (sources + transfers): gym {per_replicate['gym']:.2f} h, batched "
-        f"{per_replicate['batched']:.2f} h."
+        f"One replicate (sources, transfers, robustness runs): gym {per_replicate['gym']:.2f} h, "
+        f"batched {per_replicate['batched']:.2f} h."
+    )
+    # A sitting on a fresh machine that resumes a replicate whose source step is already in
+    # the export retrains the transfer methods' sources first (scripts/study2.py).
+    again = source_step(0, [m for m in SOURCE_ORDER if m in METHODS])
+    retrain = {b: step_cost(again, budgets, b)[0] / 3600 for b in totals}
+    lines.append(
+        f"Retraining one replicate's transferred sources (a fresh machine resuming mid-"
+        f"replicate, at most once a sitting): gym {retrain['gym']:.2f} h, batched "
+        f"{retrain['batched']:.2f} h."
+    )
+    gym_rate, batched_rate = (math.floor(SOURCE_RATE[b] + 0.5) for b in ("gym", "batched"))
+    lines.append(
+        f"Source rates per core: gym {gym_rate:,}, batched {batched_rate:,} frames/s "
+        f"(x{BATCHED_SOLO}, one solo training)."
     )
     return lines
 

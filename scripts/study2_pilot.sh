@@ -7,7 +7,8 @@
 #   BACKEND=batched bash scripts/study2_pilot.sh     (make study2-pilot BACKEND=...)
 # Then `python -m scripts.study2_pilot_table runs/study2_pilot` applies the plan's rule.
 # The study2 curriculum's lava budgets are TBD until this decides them, so the pilot composes
-# the default curriculum with the same source backend and its own budgets.
+# the default curriculum with its own budgets; its source stages, as the study's, run on the
+# job's backend (curriculum.source_backend null: one backend for the whole study).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
@@ -15,7 +16,7 @@ BACKEND=${BACKEND:?set BACKEND=gym or BACKEND=batched: the backend the study run
 FRAMES=${PILOT_FRAMES:-1200000}
 RUNS=${PILOT_RUNS:-runs/study2_pilot}
 "$PY" -m infodist.train -m hydra/launcher=population hydra.launcher.n_jobs=2 \
-  hydra.launcher.size=3 stage=all curriculum.replicate=99 curriculum.source_backend=gym \
+  hydra.launcher.size=3 stage=all curriculum.replicate=99 \
   env=multiroom_lava,multiroom_n3_lava method=explore seed=297,298,299 \
   env.backend="$BACKEND" curriculum.transfer_budgets.multiroom_lava="$FRAMES" \
   curriculum.transfer_budgets.multiroom_n3_lava="$FRAMES" cache_dir="$RUNS/cache" \

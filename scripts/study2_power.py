@@ -20,7 +20,9 @@ the exact replicate-level permutation test's (every split of the 2R replicates, 
 its targets, into two labels), one-sided each way. A claim of one comparison is decided in a
 direction at Holm's first step when that direction's p <= alpha / K, at the last when p <=
 alpha; the plan's extra condition (the comparison's bootstrap CI on the same side of 0.5) is
-not simulated, so these are upper bounds.
+not simulated, so these are upper bounds. The grid holds the design (scripts/study2_design.py:
+R = 8 replicates x 3 transfer seeds) and its cost fallback (R = 8 x 2); the halved-gap rows
+show R = 5 x 3 (the issue's floor), the design and the fallback.
 """
 
 from __future__ import annotations
@@ -33,6 +35,9 @@ from functools import cache
 from pathlib import Path
 
 import numpy as np
+
+from scripts.study2_design import HARD_SEEDS
+from scripts.study2_design import REPLICATES as DESIGN_REPLICATES
 
 STUDY = Path("results/study/results.csv")
 HARD = ("multiroom_key", "multiroom_box", "multiroom_lava", "multiroom_n3_lava")
@@ -51,6 +56,9 @@ COMPARISONS = (
 REPLICATES = (5, 6, 8)
 SEEDS = (2, 3)
 RHOS = (0.0, 0.5, 1.0, 2.0)
+#: (R, seeds) of the halved-gap rows: the issue's floor, the design, its cost fallback.
+HALVED = ((5, 3), (DESIGN_REPLICATES, HARD_SEEDS), (DESIGN_REPLICATES, 2))
+assert DESIGN_REPLICATES in REPLICATES and HARD_SEEDS in SEEDS, "the grid must hold the design"
 
 
 def read_cells(path: Path = STUDY) -> dict[tuple[str, str], tuple[float, float]]:
@@ -180,7 +188,7 @@ def table(sims: int, seed: int = 0) -> list[str]:
     lines += ["", "Observed gaps halved (the other half read as the one source's luck):", ""]
     lines += lines[2:4]
     for better, worse in COMPARISONS[:2]:
-        for (replicates, seeds), rho in itertools.product(((5, 3), (8, 2)), (0.5, 1.0)):
+        for (replicates, seeds), rho in itertools.product(HALVED, (0.5, 1.0)):
             out = simulate(cells, better, worse, replicates, seeds, rho, sims, rng, shrink=0.5)
             lines.append(
                 f"| {better} vs {worse} | {replicates} | {seeds} | {rho:g} | {out['mean_p']:.3f} "

@@ -270,8 +270,8 @@ def test_sparse_matched_defaults_to_infodists_total_env_frames():
 
 
 def test_sources_may_train_on_another_backend_than_the_transfer(make_cfg):
-    """curriculum.source_backend=gym keeps the source stages (their analyses, JSRL's roll-in:
-    gym only) on gym while the transfer runs on the batched engine; null follows the job."""
+    """curriculum.source_backend=gym keeps the source stages on gym while the transfer runs
+    on the batched engine; null (the default, and study2's) follows the job."""
     split = make_cfg("env=multiroom_key", "env.backend=batched", "curriculum.source_backend=gym")
     assert source_config(split, 0).env.backend == "gym"
     assert transfer_config(split, None).env.backend == "batched"

@@ -1,13 +1,13 @@
-# study2 (results/study2/PLAN.md): results/study's protocol (conf/curriculum/study.yaml) with
-# the source stages always on the gym envs (their visitation analysis and JSRL's roll-in run
-# only there; the transfers run on the plan's BACKEND) and the lava budgets the pilot decides
-# (scripts/study2_pilot.sh; PLAN.md, "Budgets"). ??? is a placeholder: a job composed with it
-# stops naming the key, and scripts/study2.py refuses to start until both are filled in.
+# study2 (results/study2/PLAN.md): results/study's protocol (conf/curriculum/study.yaml) on one
+# backend for the whole study: the source stages follow the job's env.backend (the plan's
+# BACKEND; curriculum.source_backend stays null: JSRL's roll-in and the visit counter run on
+# the batched engine too), and the lava budgets the pilot decides (scripts/study2_pilot.sh;
+# PLAN.md, "Budgets"). TBD is a placeholder: a job composed with it stops naming the key, and
+# scripts/study2.py refuses to start until both are filled in.
 defaults:
   - study
   - _self_
 
-source_backend: gym
 transfer_budgets:
   multiroom_n3: 100000
   multiroom_ball: 100000
