@@ -318,6 +318,17 @@ def test_study2_pins_no_source_backend_the_sources_follow_the_job():
         assert source_config(cfg, 0).env.backend == backend
 
 
+def recording(runs: Path, launched: list[str]):
+    """A launch that finishes a step's runs in ``runs`` and records the step's name."""
+
+    def launch(step: Step) -> int:
+        finish(step, runs)
+        launched.append(step.name)
+        return 0
+
+    return launch
+
+
 def two_steps() -> list[Step]:
     """Replicate 0's transfers on key (two runs), then replicate 1's."""
     return [
@@ -345,11 +356,7 @@ def test_a_step_whose_runs_are_all_in_the_export_is_skipped_on_a_fresh_machine(t
     commit_export(tmp_path, plan[:1])
     assert not (tmp_path / "runs").exists()  # a fresh machine: nothing trained here
 
-    def launch(step: Step) -> int:
-        finish(step, tmp_path / "runs")
-        launched.append(step.name)
-        return 0
-
+    launch = recording(tmp_path / "runs", launched)
     assert make_sitting(tmp_path, plan, launch, 10.0).run() is True
     assert launched == ["r1 transfers/multiroom_key"]
 
@@ -364,11 +371,7 @@ def test_a_step_with_one_run_missing_from_the_export_is_run_again(tmp_path, shor
     else:
         (run_dir / "summary.json").write_text(json.dumps({"frames": BUDGETS["multiroom_key"] - 1}))
 
-    def launch(step: Step) -> int:
-        finish(step, tmp_path / "runs")
-        launched.append(step.name)
-        return 0
-
+    launch = recording(tmp_path / "runs", launched)
     assert make_sitting(tmp_path, plan, launch, 10.0).run() is True
     assert launched == ["r0 transfers/multiroom_key"]
     assert study2.exported_runs(plan[0], BUDGETS, tmp_path / "results") == 2  # exported again
