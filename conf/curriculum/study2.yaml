@@ -2,8 +2,7 @@
 # backend for the whole study: the source stages follow the job's env.backend (the plan's
 # BACKEND; curriculum.source_backend stays null: JSRL's roll-in and the visit counter run on
 # the batched engine too), and the lava budgets the pilot decides (scripts/study2_pilot.sh;
-# PLAN.md, "Budgets"). TBD is a placeholder: a job composed with it stops naming the key, and
-# scripts/study2.py refuses to start until both are filled in.
+# PLAN.md, "Budgets": 400k and 500k, frozen before any study run).
 defaults:
   - study
   - _self_
@@ -13,5 +12,5 @@ transfer_budgets:
   multiroom_ball: 100000
   multiroom_key: 400000
   multiroom_box: 400000
-  multiroom_lava: TBD      # pilot: PLAN.md "Budgets"
-  multiroom_n3_lava: TBD   # pilot: PLAN.md "Budgets"
+  multiroom_lava: 400000     # the pilot and the cost gate: PLAN.md "Budgets"
+  multiroom_n3_lava: 500000  # the pilot and the cost gate: PLAN.md "Budgets"
