@@ -91,6 +91,7 @@ def rows(run_dir) -> list[dict]:
         ]
 
 
+@pytest.mark.slow  # ~15-25 s: make test-slow (the 10-minute budget of make test)
 def test_async_training_learns_a_one_room_task_and_is_deterministic(make_cfg, tmp_path):
     """Same seed, same numbers; and the lagged policy still learns the 1-room task."""
     first = Trainer(

@@ -12,6 +12,7 @@ from infodist.train import check_launcher
 from tests.conftest import ROOT, TINY, run_module
 
 
+@pytest.mark.slow  # ~15-25 s: make test-slow (the 10-minute budget of make test)
 def test_a_two_job_sweep_through_submitit_local(tmp_path):
     """submitit's local executor pickles and runs each job exactly as its Slurm one does."""
     sweep = tmp_path / "multirun"

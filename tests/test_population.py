@@ -232,6 +232,7 @@ def test_a_sweep_spreads_its_populations_over_the_workers(tmp_path):
     assert [len(g) for g in group_runs(runs[:1], size=8, workers=2)] == [1]
 
 
+@pytest.mark.slow  # ~15-25 s: make test-slow (the 10-minute budget of make test)
 def test_population_launcher_sweep_equals_the_basic_launchers(tmp_path):
     common = [
         "-m",
