@@ -77,13 +77,14 @@ class TensorRollout(Rollout):
     @torch.no_grad()
     def rollout(self) -> TensorDict:
         n, steps, device = self.env.num_envs, self.steps, self.env.device
-        frame = self._frame()
-        root, nxt = self._buffers(frame), {}
+        root: dict[str, torch.Tensor] = {}
+        nxt: dict[str, torch.Tensor] = {}
         actions = torch.empty(n, steps, dtype=torch.int64, device=device)
         log_probs = torch.empty(n, steps, device=device)
         for t in range(steps):
-            if t:
-                frame = self._frame()
+            frame = self._frame()
+            if not root:
+                root = self._buffers(frame)
             for key, value in frame.items():
                 root[key][:, t] = value
             with torch.inference_mode():

@@ -40,6 +40,7 @@ from infodist.runs.scores import (
     N_PERMUTATIONS,
     N_RESAMPLES,
     iqm,
+    pairwise_wins,
     percentile_interval,
 )
 
@@ -100,12 +101,6 @@ def bootstrap_means(
         used = np.arange(padded.shape[1]) < n_seeds[..., None]
         resampled[target] = (values * used).sum(-1) / n_seeds
     return resampled
-
-
-def pairwise_wins(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """P(X > Y) along the last axis, ties a half: ``x`` [..., n], ``y`` [..., m]."""
-    a, b = x[..., :, None], y[..., None, :]
-    return ((a > b) + 0.5 * (a == b)).mean(axis=(-2, -1))
 
 
 def shared_targets(x: Design, y: Design, targets: Sequence[str] | None = None) -> list[str]:

@@ -108,7 +108,7 @@ def stratified_bootstrap_ci(
     return percentile_interval(np.asarray(statistic(resampled), float), level)
 
 
-def _pairwise_wins(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+def pairwise_wins(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """P(X > Y) of the runs on one target, ties counting a half, along the last axis
     (Mann-Whitney's U / (n m)); ``x`` [..., n], ``y`` [..., m]."""
     a, b = x[..., :, None], y[..., None, :]
@@ -125,7 +125,7 @@ def probability_of_improvement(
     targets = _shared_targets(x_by_target, y_by_target)
     if not targets:
         return math.nan
-    return float(np.mean([_pairwise_wins(x, y) for x, y in targets]))
+    return float(np.mean([pairwise_wins(x, y) for x, y in targets]))
 
 
 def probability_of_improvement_ci(
@@ -145,7 +145,7 @@ def probability_of_improvement_ci(
     for x, y in targets:
         xs = x[rng.integers(0, x.size, size=(n_resamples, x.size))]
         ys = y[rng.integers(0, y.size, size=(n_resamples, y.size))]
-        per_target.append(_pairwise_wins(xs, ys))
+        per_target.append(pairwise_wins(xs, ys))
     return percentile_interval(np.mean(per_target, axis=0), level)
 
 
@@ -169,7 +169,7 @@ def permutation_p_value(
     targets = _shared_targets(x_by_target, y_by_target)
     if not targets:
         return math.nan
-    observed = np.mean([_pairwise_wins(x, y) for x, y in targets])
+    observed = np.mean([pairwise_wins(x, y) for x, y in targets])
     sizes = [(x.size, y.size) for x, y in targets]
     splits = math.prod(math.comb(n + m, n) for n, m in sizes)
     per_target = []
@@ -181,7 +181,7 @@ def permutation_p_value(
             chosen[np.arange(len(picks))[:, None], picks] = True
             xs = pooled[None, :].repeat(len(picks), 0)[chosen].reshape(len(picks), x.size)
             ys = pooled[None, :].repeat(len(picks), 0)[~chosen].reshape(len(picks), y.size)
-            per_target.append(_pairwise_wins(xs, ys))
+            per_target.append(pairwise_wins(xs, ys))
         # Every combination of the targets' splits: an outer mean over the grid.
         grid = np.meshgrid(*per_target, indexing="ij")
         stats = np.mean([g.ravel() for g in grid], axis=0)
@@ -191,7 +191,7 @@ def permutation_p_value(
         pooled = np.concatenate([x, y])
         order = np.argsort(rng.random((n_permutations, pooled.size)), axis=1)
         shuffled = pooled[order]
-        per_target.append(_pairwise_wins(shuffled[:, : x.size], shuffled[:, x.size :]))
+        per_target.append(pairwise_wins(shuffled[:, : x.size], shuffled[:, x.size :]))
     stats = np.mean(per_target, axis=0)
     hits = int(np.sum(stats >= observed - 1e-12))
     return (1 + hits) / (1 + n_permutations)
@@ -210,6 +210,7 @@ def _shared_targets(
 
 
 __all__ = [
+    "pairwise_wins",
     "BOOTSTRAP_SEED",
     "CI_LEVEL",
     "N_RESAMPLES",

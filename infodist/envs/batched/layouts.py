@@ -66,13 +66,12 @@ class Layouts:
             offpath,
         )
 
+    def _rows(self, rows: slice) -> Layouts:
+        offpath = None if self.offpath is None else self.offpath[rows]
+        return Layouts(self.grid[rows], self.contents[rows], self.agent[rows], offpath)
+
     def split(self, count: int) -> tuple[Layouts, Layouts]:
-        cut = [(a[:count], a[count:]) for a in (self.grid, self.contents, self.agent)]
-        head, tail = [a for a, _ in cut], [b for _, b in cut]
-        if self.offpath is not None:
-            head.append(self.offpath[:count])
-            tail.append(self.offpath[count:])
-        return Layouts(*head), Layouts(*tail)
+        return self._rows(slice(None, count)), self._rows(slice(count, None))
 
 
 def encode_layout(env: gym.Env) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
