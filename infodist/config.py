@@ -104,6 +104,11 @@ class TrainConfig(PPOConfig):
     # Collect the next batch in a worker process while PPO updates on this one, with the
     # policy one update old: changes the algorithm, so off (infodist/loop/async_rollout.py)
     async_collection: bool = False
+    # env.backend=batched: processes generating the run's layouts ahead of time (the same
+    # layouts, off the stepping core; a gym reset costs ~1 ms, a tenth of an iteration).
+    # auto: 1 where a core is free beside torch_threads and the run is long enough to repay
+    # the worker's start (>= 50k frames), else 0 (infodist.loop.build.layout_workers)
+    layout_workers: Any = "auto"
     # torch device of the whole loop: policy, PPO and, with env.backend=batched, the envs
     # (cpu, cuda, cuda:1, mps, ...); the gym backend's envs stay on the CPU
     device: str = "cpu"
@@ -214,6 +219,13 @@ def validate(cfg: DictConfig) -> None:
             f"num_workers={cfg.num_workers}, pipeline={cfg.pipeline} apply to env.backend=gym: "
             "the batched engine steps every env in the training process"
         )
+    workers = cfg.get("layout_workers", "auto")
+    _require(
+        workers == "auto" or (isinstance(workers, int) and workers >= 0),
+        "layout_workers",
+        workers,
+        "auto or an integer >= 0",
+    )
     positive_ints = ("total_frames", "num_envs", "num_steps", "num_workers", "epochs")
     for key in positive_ints:
         _require(cfg[key] > 0, key, cfg[key], "a positive integer")

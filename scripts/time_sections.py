@@ -27,6 +27,7 @@ import torch
 from infodist.config import compose
 from infodist.loop import trainer as trainer_module
 from infodist.loop.ppo import make_minibatch_buffer
+from infodist.loop.tensor_rollout import TensorRollout
 from infodist.loop.trainer import Trainer
 from infodist.stages.cache import prepare
 
@@ -98,7 +99,13 @@ def main() -> None:
         trainer = Trainer(prepare(cfg))
         collector = trainer.make_collector()
         totals: dict[str, float] = defaultdict(float)
-        if hasattr(collector, "env"):
+        if isinstance(collector, TensorRollout):  # env.backend=batched: the engine itself
+            env = collector.env
+            env.step_tensors = timed(totals, "collect: env step", env.step_tensors)
+            env.reset_tensors = timed(totals, "collect: env reset", env.reset_tensors)
+            collector.encoder = timed(totals, "collect: policy", collector.encoder)
+            collector.actor_head = timed(totals, "collect: policy", collector.actor_head)
+        elif hasattr(collector, "env"):
             vec = collector.env._vec
             vec.step = timed(totals, "collect: env step", vec.step)
             vec.reset = timed(totals, "collect: env reset", vec.reset)

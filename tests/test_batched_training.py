@@ -63,11 +63,30 @@ def test_the_batched_collector_fills_plain_ppo_batches_on_the_configs_device(mak
 
 
 def test_same_seed_same_metrics_and_the_seed_matters_on_the_batched_engine(make_cfg, tmp_path):
-    for name in ("a", "b"):
-        Trainer(make_cfg(BATCHED, "env=multiroom_n1", run_dir=tmp_path / name)).train()
+    """Also with the layouts generated ahead of time in a worker process (b): the same run."""
+    for name, workers in (("a", 0), ("b", 1)):
+        overrides = (BATCHED, "env=multiroom_n1", f"layout_workers={workers}")
+        Trainer(make_cfg(*overrides, run_dir=tmp_path / name)).train()
     assert rows(tmp_path / "a") == rows(tmp_path / "b")
     Trainer(make_cfg(BATCHED, "env=multiroom_n1", "seed=1", run_dir=tmp_path / "c")).train()
     assert rows(tmp_path / "c") != rows(tmp_path / "a")
+
+
+def test_layout_workers_auto_uses_a_spare_core_on_long_runs_only(monkeypatch):
+    from infodist.loop.build import LAYOUT_WORKER_MIN_FRAMES, layout_workers
+
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    long = f"total_frames={LAYOUT_WORKER_MIN_FRAMES}"
+    assert layout_workers(compose([long])) == 1  # one torch thread, two cores
+    assert layout_workers(compose([long, "torch_threads=2"])) == 0  # no spare core
+    assert layout_workers(compose([long, "torch_threads=0"])) == 0  # 0: a thread per core
+    assert layout_workers(compose(["total_frames=4096"])) == 0  # a worker costs more
+    assert layout_workers(compose(["total_frames=4096", "layout_workers=3"])) == 3
+    monkeypatch.setattr(os, "cpu_count", lambda: 1)
+    assert layout_workers(compose([long])) == 0
+    # where the layouts are generated never changes what a run computes
+    base = "run_dir=/tmp/unused"
+    assert stage_key(compose([base, "layout_workers=2"])) == stage_key(compose([base]))
 
 
 def test_a_batched_run_resumes(make_cfg, tmp_path):

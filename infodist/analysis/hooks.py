@@ -87,7 +87,9 @@ class FeatureRankHook(TrainingHook):
         states: int,
         full_obs: bool = False,
     ) -> FeatureRankHook:
-        """Measured on ``states`` states of the vanilla-RL expert's greedy episodes."""
+        """Measured on ``states`` states of the vanilla-RL expert's greedy episodes, played on
+        the batched engine whatever the run's backend (the gym loop's states exactly:
+        tests/test_batched_analyses.py)."""
         from infodist.analysis.expert_states import cached_expert_states
         from infodist.loop.checkpoint import preserved_rng
 
@@ -98,7 +100,9 @@ class FeatureRankHook(TrainingHook):
                 "(infodist.stages.cache.prepare, which python -m infodist.train runs)"
             )
         with preserved_rng():  # loading the expert builds (and seeds) a network
-            fixed = cached_expert_states(expert_checkpoint, expert_env, states, full_obs=full_obs)
+            fixed = cached_expert_states(
+                expert_checkpoint, expert_env, states, full_obs=full_obs, backend="batched"
+            )
         return cls(fixed, every_frames)
 
     @torch.no_grad()

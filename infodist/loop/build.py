@@ -182,6 +182,22 @@ def batched_unsupported(cfg: DictConfig, hooks: list[TrainingHook]) -> str | Non
     return None
 
 
+#: Frames below which ``layout_workers=auto`` generates in-process (a worker's spawn and
+#: imports take ~1-2 s, what generating ~20k frames' layouts costs).
+LAYOUT_WORKER_MIN_FRAMES = 50_000
+
+
+def layout_workers(cfg) -> int:
+    """``cfg.layout_workers``, with ``auto`` resolved: one worker where this machine has a
+    core beyond the run's torch threads and the run collects enough frames to repay it."""
+    value = cfg.get("layout_workers", "auto")
+    if value != "auto":
+        return int(value)
+    threads = cfg.torch_threads or (os.cpu_count() or 1)
+    spare = (os.cpu_count() or 1) > threads
+    return int(spare and cfg.total_frames >= LAYOUT_WORKER_MIN_FRAMES)
+
+
 def make_batched_collector(
     parts: Components, updates: int, frames_per_batch: int, total: int, full_grid: bool
 ) -> TensorRollout:
@@ -202,6 +218,7 @@ def make_batched_collector(
         device=cfg.device,
         full_obs=cfg.env.full_obs,
         full_grid=full_grid,
+        layout_workers=layout_workers(cfg),
         **options,
     )
     steps = [step for hook in hooks for step in hook.tensor_steps()]

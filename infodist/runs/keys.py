@@ -27,6 +27,7 @@ RESULT_NEUTRAL_KEYS = (
     "checkpoint",
     "torch_threads",
     "num_workers",
+    "layout_workers",
     "pipeline",
     "fast_rollout",
     "raw_fps_frames",

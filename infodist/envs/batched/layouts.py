@@ -238,6 +238,23 @@ class LayoutStream:
             self._pool = None
 
 
+class SeedListStream(LayoutStream):
+    """The layouts of an explicit list of gym seeds, in its order, generated on demand in
+    this process: an engine replaying a gym loop that resets its envs with given seeds
+    (evaluation, demonstration and analysis layouts) instead of the training stream."""
+
+    def __init__(self, name: str, seeds: list[int], chunk: int = 64) -> None:
+        self.seeds = [int(s) for s in seeds]
+        super().__init__(name, seed=0, workers=0, chunk=chunk)
+
+    def _request(self) -> None:
+        start = self._next_chunk
+        if start >= len(self.seeds):
+            raise IndexError(f"all {len(self.seeds)} seeds of this layout list are taken")
+        self._next_chunk = start + self.chunk
+        self._push(generate_seeds(self._env, self.seeds[start : self._next_chunk]))
+
+
 def generate_chunk_with(
     env: gym.Env, seed: int, start: int, count: int, offpath: bool = False
 ) -> Layouts:
@@ -277,6 +294,7 @@ __all__ = [
     "LayoutStream",
     "Layouts",
     "PartitionedStream",
+    "SeedListStream",
     "encode_layout",
     "generate_seeds",
     "layout_seed",

@@ -73,6 +73,8 @@ class InfODistHook(TrainingHook):
         gamma: float = 0.99,
         quality_every_frames: int = 20_480,
         demos_dir: str | Path | None = None,
+        backend: str = "gym",
+        device: torch.device | str = "cpu",
     ) -> None:
         s = settings
         if s.student_labels == "graph" and not s.full_grid(full_obs):
@@ -87,6 +89,8 @@ class InfODistHook(TrainingHook):
         self.obs_key = FULL_GRID_KEY if self.full_grid and not full_obs else OBS_KEY
         # Where oracle demonstrations are cached (a stage-layer path, handed in).
         self.demos_dir = None if demos_dir is None else Path(demos_dir)
+        # The env backend the demonstrations are played on (the same dataset either way).
+        self.backend, self.device = backend, device
         obs_shape = observation_shape(env_name, self.full_grid)
         self.trainer = ProximityTrainer(s, new_ensemble(s, obs_shape, self.seed), obs_shape)
         self.splitter = EpisodeSplitter(self.obs_key)
@@ -112,6 +116,8 @@ class InfODistHook(TrainingHook):
             gamma=cfg.gamma,
             quality_every_frames=cfg.eval.every_frames,
             demos_dir=Path(cfg.cache_dir) / "demos",
+            backend=cfg.env.get("backend", "gym"),
+            device=cfg.device,
         )
 
     @property
@@ -264,6 +270,8 @@ class InfODistHook(TrainingHook):
                 self.full_obs,
                 self.settings.demo_max_episodes,
                 record_full_grid=self.full_grid and not self.full_obs,
+                backend=self.backend,
+                device=self.device,
             ),
             state_shape=self.ensemble.obs_shape,
         )
