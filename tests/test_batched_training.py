@@ -180,3 +180,22 @@ def test_a_batched_runs_ceiling_is_timed_on_the_engine(make_cfg, monkeypatch):
     assert run_io.raw_env_rate(make_cfg(BATCHED, "raw_fps_frames=512")) > 0
     with pytest.raises(AssertionError, match="gym vector env"):
         run_io.raw_env_rate(make_cfg("env.backend=gym", "raw_fps_frames=512"))
+
+
+def test_layout_workers_need_no_main_guard_in_a_users_script(tmp_path):
+    """A researcher's script that trains at top level (no ``if __name__ == "__main__"``) must
+    not break when the layouts come from a worker (a spawned worker re-runs the script)."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "train_here.py"
+    script.write_text(
+        "from infodist.envs.batched.layouts import LayoutStream\n"
+        "stream = LayoutStream('multiroom_n2', 0, workers=1)\n"
+        "print(len(stream.take(130)))\n"
+        "stream.close()\n"
+    )
+    done = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0 and done.stdout.strip() == "130", done.stderr[-2000:]

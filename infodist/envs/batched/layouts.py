@@ -22,7 +22,7 @@ from __future__ import annotations
 from collections import deque
 from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass
-from multiprocessing import get_context
+from multiprocessing import get_all_start_methods, get_context
 
 import gymnasium as gym
 import numpy as np
@@ -122,6 +122,10 @@ def generate_seeds(env: gym.Env, seeds: list[int], offpath: bool = False) -> Lay
 
 
 _WORKER_ENVS: dict[str, gym.Env] = {}
+#: fork where there is one: a layout worker runs minigrid and numpy only (never torch), starts
+#: in milliseconds, and needs no ``if __name__ == "__main__"`` guard in the user's script, as
+#: the gym backend's env workers (``infodist.envs.sharded_vector_env``).
+WORKER_START = "fork" if "fork" in get_all_start_methods() else "spawn"
 
 
 def generate_chunk(name: str, seed: int, start: int, count: int, offpath: bool = False) -> Layouts:
@@ -162,7 +166,7 @@ class LayoutStream:
         self._next_chunk = 0  # first layout index not yet requested
         self.taken = 0  # layouts handed out so far
         self._pool = (
-            ProcessPoolExecutor(workers, mp_context=get_context("spawn")) if workers else None
+            ProcessPoolExecutor(workers, mp_context=get_context(WORKER_START)) if workers else None
         )
         self._futures: deque[Future] = deque()
         self._fill()
