@@ -33,3 +33,29 @@ def test_a_seed_list_stream_hands_out_its_seeds_layouts_in_order():
     assert np.array_equal(np.concatenate([t.agent for t in taken]), expected.agent)
     with pytest.raises(IndexError, match="all 5 seeds"):
         stream.take(1)
+
+
+@pytest.mark.parametrize(
+    "env_name, full_obs, layout",
+    [("multiroom_key", False, 0), ("multiroom_box", True, 1), ("multiroom_n3_lava", False, 2)],
+)
+def test_state_graph_views_rendered_a_scene_at_once_are_the_simulators(
+    env_name, full_obs, layout, monkeypatch
+):
+    """Every state's view and full grid from the batched gather equal the simulator's own
+    observation put into that state pose by pose (``gen_obs``, byte-identical to minigrid's:
+    tests/test_fast_obs.py)."""
+    from infodist.analysis.layouts import layout_seeds
+    from infodist.envs import make_env
+    from infodist.envs import state_graph as sg
+
+    env = make_env(env_name, full_obs=full_obs)
+    env.reset(seed=layout_seeds(0, 3)[layout])
+    assert sg._Renderer(env, sg._build_problem(env)).view_kind == ("full" if full_obs else "view")
+    graph = sg.build_state_graph(env)
+    monkeypatch.setattr(sg._Renderer, "view_kind", property(lambda self: None))
+    reference = sg.build_state_graph(env)  # rendered pose by pose by the simulator
+    assert len({key[-2:] for key in graph.keys}) > 3  # door states and objects: many scenes
+    assert np.array_equal(graph.obs, reference.obs)
+    assert np.array_equal(graph.full_obs, reference.full_obs)
+    assert np.array_equal(graph.next_state, reference.next_state)

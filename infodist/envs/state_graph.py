@@ -11,15 +11,21 @@ its observation, so they are exactly what training sees.
 
 from __future__ import annotations
 
+import functools
 from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch
+from minigrid.core.constants import COLOR_TO_IDX, OBJECT_TO_IDX
 from minigrid.core.world_object import WorldObj
+from minigrid.wrappers import ImgObsWrapper
 
 from infodist.envs import NUM_ACTIONS
+from infodist.envs.batched.observe import ViewTables, egocentric
+from infodist.envs.fast_obs import FullGridObs, GridCodes
 from infodist.envs.oracle import (
     _GOAL_REACHED,
     CARRIED,
@@ -37,6 +43,7 @@ __all__ = ["StateGraph", "build_state_graph", "NUM_ACTIONS_MODELLED"]
 #: ``NUM_ACTIONS`` MiniGrid actions, left .. toggle. The last, ``done``, never changes the
 #: state, so it has no column (a per-action array over all actions appends "stay" for it).
 NUM_ACTIONS_MODELLED = NUM_ACTIONS - 1
+AGENT, RED = OBJECT_TO_IDX["agent"], COLOR_TO_IDX["red"]
 #: Distance of states from which the goal cannot be reached (lava deaths).
 UNREACHABLE = np.iinfo(np.int32).max
 #: Room labels of :attr:`StateGraph.room`.
@@ -108,34 +115,102 @@ class _Renderer:
         self.object_cells = {id(obj): None for obj in self.objects}
         self._scene: tuple[Any, Any] | None = None
 
+    def set_scene(self, doors: tuple, locs: tuple) -> None:
+        """Put the doors and movable objects as ``doors`` and ``locs`` say."""
+        if self._scene == (doors, locs):
+            return
+        u, width = self.u, self.problem.width
+        for door_cell, door in self.doors.items():
+            state = doors[self.problem.door_of[door_cell]]
+            door.is_open, door.is_locked = state == OPEN, state == LOCKED
+        grid = u.grid.grid
+        for i, obj in enumerate(grid):
+            if obj is not None and obj.type in ("key", "ball", "box"):
+                grid[i] = None
+        u.carrying = None
+        for obj, loc in zip(self.objects, locs, strict=True):
+            if loc >= 0:
+                grid[loc] = obj
+                obj.cur_pos = (loc % width, loc // width)
+            elif loc == CARRIED:
+                u.carrying = obj
+                obj.cur_pos = (-1, -1)
+        if hasattr(u, "_codes"):
+            u._codes = None  # the kept encoding no longer matches the grid
+        self._scene = (doors, locs)
+
     def observe(
         self, cell: int, direction: int, doors: tuple, locs: tuple
     ) -> tuple[np.ndarray, np.ndarray]:
         """(the env's observation, the full grid) of one abstract state."""
         u, width = self.u, self.problem.width
-        if self._scene != (doors, locs):
-            for door_cell, door in self.doors.items():
-                state = doors[self.problem.door_of[door_cell]]
-                door.is_open, door.is_locked = state == OPEN, state == LOCKED
-            grid = u.grid.grid
-            for i, obj in enumerate(grid):
-                if obj is not None and obj.type in ("key", "ball", "box"):
-                    grid[i] = None
-            u.carrying = None
-            for obj, loc in zip(self.objects, locs, strict=True):
-                if loc >= 0:
-                    grid[loc] = obj
-                    obj.cur_pos = (loc % width, loc // width)
-                elif loc == CARRIED:
-                    u.carrying = obj
-                    obj.cur_pos = (-1, -1)
-            if hasattr(u, "_codes"):
-                u._codes = None  # the kept encoding no longer matches the grid
-            self._scene = (doors, locs)
+        self.set_scene(doors, locs)
         u.agent_pos = (cell % width, cell // width)
         u.agent_dir = direction
         obs = np.array(self.env.observation(u.gen_obs()), dtype=np.uint8)
         return obs, np.array(u.full_image(), dtype=np.uint8)
+
+    def observe_scene(
+        self, cells: np.ndarray, directions: np.ndarray, doors: tuple, locs: tuple
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`observe` of every agent pose ``(cells[i], directions[i])`` in one scene at
+        once: the scene's grid encoded once (``GridCodes``, what ``gen_obs`` keeps) and every
+        view gathered by the batched engine's ``egocentric`` (byte-identical to minigrid's:
+        tests/test_batched_env.py), where the env shows a project view (``make_env``'s
+        ``ImgObsWrapper`` or ``FullGridObs`` over a ``fast_obs`` env); else pose by pose."""
+        if self.view_kind is None:
+            pairs = [
+                self.observe(c, d, doors, locs) for c, d in zip(cells, directions, strict=True)
+            ]
+            return np.stack([o for o, _ in pairs]), np.stack([f for _, f in pairs])
+        self.set_scene(doors, locs)
+        u, width = self.u, self.problem.width
+        codes = GridCodes(u.grid, u.agent_view_size)
+        xs, ys = cells % width, cells // width
+        full = np.repeat(codes.inner[None], len(cells), axis=0)
+        full[np.arange(len(cells)), xs, ys] = np.stack(
+            [np.full_like(directions, AGENT), np.full_like(directions, RED), directions], 1
+        )
+        if self.view_kind == "full":
+            return full, full.copy()
+        stride = codes.codes.shape[1]
+        flat = np.concatenate([codes.codes.reshape(-1, 3), np.zeros((1, 3), np.uint8)])
+        pad = u.agent_view_size - 1
+        index = torch.from_numpy((xs + pad) * stride + ys + pad)
+        held = np.zeros(3, np.uint8) if u.carrying is None else np.array(u.carrying.encode())
+        carrying = torch.from_numpy(np.repeat(held[None].astype(np.uint8), len(cells), 0))
+        tables = _view_tables(u.agent_view_size, stride)
+        views = egocentric(
+            torch.from_numpy(flat), index, torch.from_numpy(directions), carrying, tables
+        )
+        return views.numpy(), full
+
+    @property
+    def view_kind(self) -> str | None:
+        """``view`` / ``full``: the env shows the project's egocentric view or full grid
+        (computed from ``GridCodes``); None: anything else (rendered pose by pose)."""
+        if not getattr(self.u, "fast_obs", False):
+            return None
+        if isinstance(self.env, FullGridObs):
+            return "full"
+        return "view" if _plain_image_env(self.env) else None
+
+
+def _plain_image_env(env: gym.Env) -> bool:
+    """``make_env``'s 7x7 env: ``ImgObsWrapper`` over gym's own bookkeeping wrappers only."""
+    if not isinstance(env, ImgObsWrapper):
+        return False
+    inner = env.env
+    while isinstance(inner, gym.Wrapper):
+        if isinstance(inner, gym.ObservationWrapper):
+            return False
+        inner = inner.env
+    return True
+
+
+@functools.lru_cache(maxsize=8)
+def _view_tables(view: int, stride: int) -> ViewTables:
+    return ViewTables(view, stride, "cpu")
 
 
 def _forward_cell(problem: _Problem, cell: int, direction: int) -> int:
@@ -208,17 +283,12 @@ def build_state_graph(env: gym.Env, max_states: int = 200_000) -> StateGraph:
     terminal = np.array([t for t, _ in terminal_flags])
     success = np.array([s for _, s in terminal_flags])
     dist = _distances(next_state, terminal, success)
-    obs, full, room, route = [], [], [], []
+    room, route = [], []
     geometry = _room_geometry(env, problem)
     room_of = geometry[0]
+    obs, full = _render_by_scene(renderer, [_abstract(key) for key in keys])
     for key in keys:
-        if isinstance(key[0], str):
-            _, cell, direction, doors, locs = key
-        else:
-            cell, direction, doors, locs = key
-        view, grid = renderer.observe(cell, direction, doors, locs)
-        obs.append(view)
-        full.append(grid)
+        cell, direction, doors, locs = _abstract(key)
         if cell in problem.door_of:
             room.append(DOORWAY)
         elif room_of.get(cell) == 0:
@@ -228,8 +298,8 @@ def build_state_graph(env: gym.Env, max_states: int = 200_000) -> StateGraph:
         route.append(_on_route_doors(cell, doors, geometry, problem.start[2]))
     renderer.observe(*start)
     return StateGraph(
-        obs=np.stack(obs),
-        full_obs=np.stack(full),
+        obs=obs,
+        full_obs=full,
         dist=dist,
         depth=np.asarray(depth, dtype=np.int64),
         terminal=terminal,
@@ -239,6 +309,30 @@ def build_state_graph(env: gym.Env, max_states: int = 200_000) -> StateGraph:
         route_doors=np.asarray(route, dtype=bool),
         keys=keys,
     )
+
+
+def _abstract(key: Any) -> tuple:
+    """``(cell, direction, doors, locs)`` of a graph key (terminal keys carry a tag first)."""
+    return key[1:] if isinstance(key[0], str) else key
+
+
+def _render_by_scene(renderer: _Renderer, states: list[tuple]) -> tuple[np.ndarray, np.ndarray]:
+    """Every state's (observation, full grid), rendered grouped by scene (door states and
+    object locations): the simulator re-encodes its grid once per scene instead of once per
+    change of scene in BFS order (7 of 8 parts of a key layout's graph time), and an
+    observation depends on its state only, so the arrays are the same."""
+    by_scene: dict[tuple, list[int]] = {}
+    for i, (_, _, doors, locs) in enumerate(states):
+        by_scene.setdefault((doors, locs), []).append(i)
+    obs: list[np.ndarray | None] = [None] * len(states)
+    full: list[np.ndarray | None] = [None] * len(states)
+    for (doors, locs), members in by_scene.items():
+        cells = np.array([states[i][0] for i in members], dtype=np.int64)
+        directions = np.array([states[i][1] for i in members], dtype=np.int64)
+        views, grids = renderer.observe_scene(cells, directions, doors, locs)
+        for row, i in enumerate(members):
+            obs[i], full[i] = views[row], grids[row]
+    return np.stack(obs), np.stack(full)
 
 
 def _room_geometry(env: gym.Env, problem: _Problem) -> tuple[dict[int, int], list[int], list[int]]:
