@@ -83,10 +83,11 @@ def test_population_runs_are_their_solo_runs(tmp_path):
 
 def test_on_the_batched_engine_population_runs_are_their_solo_runs(tmp_path):
     """One engine holds every run's envs, each run's slice on its own layout stream: a run
-    collects, trains and evaluates as its solo batched run does."""
-    batched = "env.backend=batched"
-    solo = [Trainer(cfg_for(tmp_path, "solo", s, batched)).train() for s in SEEDS]
-    pop = PopulationTrainer([cfg_for(tmp_path, "pop", s, batched) for s in SEEDS]).train()
+    collects, trains and evaluates as its solo batched run does; with 2 epochs of uneven
+    minibatches (48, 48, 32), each epoch's frame order the one its solo buffer draws."""
+    batched = ("env.backend=batched", "epochs=2", "minibatch_size=48")
+    solo = [Trainer(cfg_for(tmp_path, "solo", s, *batched)).train() for s in SEEDS]
+    pop = PopulationTrainer([cfg_for(tmp_path, "pop", s, *batched) for s in SEEDS]).train()
     for seed, a, b in zip(SEEDS, solo, pop, strict=True):
         assert_same_run(metrics(tmp_path, "solo", seed), metrics(tmp_path, "pop", seed))
         for key in ("final_success", "frames", "updates", "frames_to_threshold"):

@@ -271,27 +271,26 @@ class PopulationTrainer:
         return [r.end_batch() for r in rollouts]
 
     # -- update -----------------------------------------------------------------------------
-    def update(self, batches: Sequence[TensorDictBase], buffers: Sequence[Any]) -> list[dict]:
+    def update(self, batches: Sequence[TensorDictBase]) -> list[dict]:
         """GAE for all runs at once, then ``ppo.epochs`` passes of minibatch SGD in which run
-        k's minibatch comes from its own buffer and stream; returns per-run mean metrics."""
+        k's minibatches are those its solo run draws (``_minibatch_orders``); returns per-run
+        mean metrics."""
         stacked = torch.stack(list(batches))
         stacked.names = [None, None, "time"]
         with torch.no_grad():
             self.gae(stacked)
-        for k, buffer in enumerate(buffers):
-            buffer.empty()
-            buffer.extend(stacked[k].reshape(-1).exclude(*COLLECTION_ONLY_KEYS))
-        k_runs = len(buffers)
+        k_runs = len(batches)
+        flat = stacked.reshape(k_runs, -1).exclude(*COLLECTION_ONLY_KEYS)
+        orders = self._minibatch_orders(flat.shape[1])
+        runs = torch.arange(k_runs, device=flat.device)[:, None]
+        size = self.ppo.minibatch_size
         sums = torch.zeros(len(PER_RUN_LOSSES) + 1, k_runs, device=self.params[0].device)
         count = 0
-        minibatches = -(-batches[0].numel() // self.ppo.minibatch_size)
-        for _ in range(self.ppo.epochs):
-            for _ in range(minibatches):
-                samples = []
-                for buffer, streams in zip(buffers, self.streams, strict=True):
-                    with streams.torch_only():
-                        samples.append(buffer.sample())
-                losses = self.loss_module(torch.stack(samples))
+        minibatches = -(-batches[0].numel() // size)
+        for epoch in range(self.ppo.epochs):
+            for m in range(minibatches):
+                rows = orders[:, epoch, m * size : (m + 1) * size]
+                losses = self.loss_module(flat[runs, rows])
                 per_run = torch.stack(
                     [losses[key].reshape(k_runs, -1).mean(-1) for key in PER_RUN_LOSSES]
                 )
@@ -312,6 +311,20 @@ class PopulationTrainer:
             rows.append(row)
         return rows
 
+    def _minibatch_orders(self, frames: int) -> torch.Tensor:
+        """``[K, epochs, frames]``: each run's frame order per epoch, drawn from its own stream
+        exactly as its solo run's minibatch buffer draws them (``ppo.make_minibatch_buffer``:
+        TorchRL's ``SamplerWithoutReplacement`` takes a ``randperm`` at an epoch's first
+        sample and another once the epoch is used up, so ``epochs + 1`` per update, the last
+        unused), so run k's minibatch m of an epoch is the solo run's; one gather then takes
+        every run's minibatch from the stacked batch (no per-run buffer, no per-step stack)."""
+        orders = []
+        for streams in self.streams:
+            with streams.torch_only():
+                draws = [torch.randperm(frames) for _ in range(self.ppo.epochs + 1)]
+            orders.append(torch.stack(draws[:-1]))
+        return torch.stack(orders).to(self.params[0].device)
+
     # -- the loop ---------------------------------------------------------------------------
     def train(self) -> list[dict[str, Any]]:
         trainers = self.trainers
@@ -329,7 +342,7 @@ class PopulationTrainer:
                 tick = time.perf_counter()
                 batches = self.collect(rollouts)
                 collected = time.perf_counter()
-                rows = self.update(batches, [s.buffer for s in sittings])
+                rows = self.update(batches)
                 self._sync_runs()
                 updated = time.perf_counter()
                 for trainer, streams, sitting, batch, row in zip(
