@@ -239,7 +239,7 @@ def measure(spec: dict[str, Any], threads: int | None = None) -> dict[str, float
 # -- the table --------------------------------------------------------------------------------
 #: Bench-only overrides: InfODist's demonstrations come from the exact oracle, so the timed
 #: loop (proximity inference + online refits + PPO) needs no teacher to be trained first.
-ASYNC_ROW = "ours: `method=sparse async_collection=true`"
+ASYNC_ROW = "ours: `method=sparse env.backend=gym async_collection=true`"
 METHOD_EXTRAS = {
     name: ["method.demonstrator=oracle", "method.quality_layouts=0"]
     for name in ("infodist", "infodist_full", "infodist_control")
@@ -309,9 +309,20 @@ SCALING = (
 SWEEP_RAW = "sweep: plain-minigrid random actions (minigrid's gen_obs), 1 process per core"
 SWEEP_RAW_FAST = "sweep: random actions, our observation encoder, 1 process per core"
 SWEEP_SOLO = "sweep: `method=sparse` jobs, 1 per core (hydra/launcher=local)"
-SWEEP_POPULATION = "sweep: stacked populations, 1 per core (hydra/launcher=population)"
-BATCHED_ROW = "ours: `method=sparse env.backend=batched`"
-SWEEP_BATCHED = "sweep: stacked populations on the batched engine, 1 per core"
+SWEEP_POPULATION = "sweep: stacked populations of gym envs (`env.backend=gym`), 1 per core"
+DEFAULT_ROW = "ours: `method=sparse` (the default: batched engine)"
+GYM_ROW = "ours: `method=sparse env.backend=gym`"
+IN_PROCESS_ROW = "ours: `method=sparse layout_workers=0`"
+SWEEP_BATCHED = "sweep: stacked populations on the batched engine (default), 1 per core"
+
+
+def default_layout_workers(total_frames: int = 200_000) -> int:
+    """What ``layout_workers=auto`` gives a default run of ``total_frames`` on this machine
+    (a bench row is too short to trigger it itself)."""
+    from infodist.config import compose
+    from infodist.loop.build import layout_workers
+
+    return layout_workers(compose([f"total_frames={total_frames}"]))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -327,9 +338,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-scaling", action="store_true", help="skip the scaling table")
     parser.add_argument("--no-sweep", action="store_true", help="skip the all-cores sweep rows")
     parser.add_argument(
-        "--no-batched", action="store_true", help="skip the env.backend=batched rows"
-    )
-    parser.add_argument(
         "--no-async", action="store_true", help="skip the async_collection=true row"
     )
     parser.add_argument("--population", type=int, default=8, help="runs per stacked population")
@@ -344,8 +352,14 @@ def main(argv: list[str] | None = None) -> int:
     base = {"env": args.env, "frames": args.frames, "warmup": args.warmup}
     n = args.num_envs
 
-    def ours(method: str, envs: int, workers: int = 1, pipeline: bool = False) -> dict[str, Any]:
+    workers_default = default_layout_workers()
+
+    def ours(
+        method: str, envs: int, workers: int = 1, pipeline: bool = False, gym: bool = False
+    ) -> dict[str, Any]:
         extra = [f"num_steps={args.num_steps}", *METHOD_EXTRAS.get(method, [])]
+        if gym or workers > 1 or pipeline:
+            extra.append("env.backend=gym")  # env worker processes are the gym backend's
         if pipeline:
             extra.append("pipeline=true")
         return {
@@ -364,14 +378,20 @@ def main(argv: list[str] | None = None) -> int:
         "raw: random actions, 1 process": {**raw(n), **base},
         "raw, minigrid's own gen_obs": {**raw(n), "fast_obs": False, **base},
     }
+
+    def with_extra(spec: dict[str, Any], *extra: str) -> dict[str, Any]:
+        return {**spec, "extra": [*spec["extra"], *extra]}
+
     for method in args.methods.split(","):
-        specs[f"ours: `method={method}`"] = ours(method, n)
-    if not args.no_batched:
-        spec = ours("sparse", n)
-        specs[BATCHED_ROW] = {**spec, "extra": [*spec["extra"], "env.backend=batched"]}
+        # as a default-length run resolves layout_workers=auto on this machine
+        spec = with_extra(ours(method, n), f"layout_workers={workers_default}")
+        specs[DEFAULT_ROW if method == "sparse" else f"ours: `method={method}`"] = spec
+    if "sparse" in args.methods.split(","):
+        if workers_default:
+            specs[IN_PROCESS_ROW] = with_extra(ours("sparse", n), "layout_workers=0")
+        specs[GYM_ROW] = ours("sparse", n, gym=True)
     if not args.no_async:
-        spec = ours("sparse", n)
-        specs[ASYNC_ROW] = {**spec, "extra": [*spec["extra"], "async_collection=true"]}
+        specs[ASYNC_ROW] = with_extra(ours("sparse", n, gym=True), "async_collection=true")
     if not args.no_peer:
         specs["peer: torch-ac PPOAlgo (+ its ParallelEnv)"] = {
             "kind": "peer",
@@ -383,7 +403,7 @@ def main(argv: list[str] | None = None) -> int:
         for envs, workers, pipeline in SCALING:
             key = f"{envs}/{workers}/{pipeline}"
             specs[f"scaling raw {key}"] = {**raw(envs, workers, pipeline), **base}
-            specs[f"scaling ours {key}"] = ours("sparse", envs, workers, pipeline)
+            specs[f"scaling ours {key}"] = ours("sparse", envs, workers, pipeline, gym=True)
     cores = args.cores
     if not args.no_sweep:
         specs[SWEEP_RAW] = {**raw(n), "fast_obs": False, **base, "copies": cores}
@@ -394,15 +414,14 @@ def main(argv: list[str] | None = None) -> int:
             "env": args.env,
             "num_envs": n,
             "size": args.population,
-            "extra": [f"num_steps={args.num_steps}"],
+            "extra": [f"num_steps={args.num_steps}", "env.backend=gym"],
             **base,
             "copies": cores,
         }
-        if not args.no_batched:
-            specs[SWEEP_BATCHED] = {
-                **specs[SWEEP_POPULATION],
-                "extra": [f"num_steps={args.num_steps}", "env.backend=batched"],
-            }
+        specs[SWEEP_BATCHED] = {
+            **specs[SWEEP_POPULATION],
+            "extra": [f"num_steps={args.num_steps}", "env.backend=batched"],
+        }
     results = measure_all(specs, args.repeats)
 
     command = " ".join(argv if argv is not None else sys.argv[1:])
@@ -432,17 +451,25 @@ def main(argv: list[str] | None = None) -> int:
         )
     methods = args.methods.split(",")
     if "sparse" in methods and "infodist" in methods:
-        share = results["ours: `method=infodist`"]["fps"] / results["ours: `method=sparse`"]["fps"]
+        share = results["ours: `method=infodist`"]["fps"] / results[DEFAULT_ROW]["fps"]
         lines += ["", f"`method=infodist` runs at {share:.2f} of `method=sparse`."]
-    if BATCHED_ROW in results and "ours: `method=sparse`" in results:
-        gain = results[BATCHED_ROW]["fps"] / results["ours: `method=sparse`"]["fps"]
-        lines += ["", f"`env.backend=batched` runs at {gain:.2f}x the gym backend's loop."]
-    if ASYNC_ROW in results and "ours: `method=sparse`" in results:
-        lag = results[ASYNC_ROW]["fps"] / results["ours: `method=sparse`"]["fps"]
+    lines += [
+        "",
+        f"The default rows ran with `layout_workers={workers_default}` (what `auto` gives"
+        " a 200k-frame run on this machine).",
+    ]
+    if GYM_ROW in results and DEFAULT_ROW in results:
+        gain = results[DEFAULT_ROW]["fps"] / results[GYM_ROW]["fps"]
+        lines += ["", f"The default batched engine runs at {gain:.2f}x the gym backend's loop."]
+    if IN_PROCESS_ROW in results and DEFAULT_ROW in results:
+        gain = results[DEFAULT_ROW]["fps"] / results[IN_PROCESS_ROW]["fps"]
+        lines += ["", f"Layouts from a worker: {gain:.2f}x generating them in the loop's process."]
+    if ASYNC_ROW in results and GYM_ROW in results:
+        lag = results[ASYNC_ROW]["fps"] / results[GYM_ROW]["fps"]
         lines += [
             "",
-            f"`async_collection=true` (opt-in: collects with the policy one update old, a second"
-            f" process) runs at {lag:.2f}x the default synchronous loop.",
+            f"`async_collection=true` (opt-in, gym backend: collects with the policy one update"
+            f" old, a second process) runs at {lag:.2f}x the synchronous gym loop.",
         ]
 
     if not args.no_sweep:
@@ -467,8 +494,9 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_scaling:
         lines += [
             "",
-            f"Scaling (`method=sparse`, {args.num_steps} steps per env per batch; raw is the same"
-            " vector env with random actions, stepped shard by shard when pipelined):",
+            f"Scaling (`method=sparse env.backend=gym`, {args.num_steps} steps per env per batch;"
+            " raw is the same vector env with random actions, stepped shard by shard when"
+            " pipelined):",
             "",
             "| envs | workers | pipeline | raw frames/s | ours frames/s | ours min-max "
             "| ours/raw |",
