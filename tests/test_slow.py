@@ -31,3 +31,22 @@ def test_every_method_solves_the_two_room_task(tmp_path, method):
         ]
     )
     assert Trainer(prepare(cfg)).train()["final_success"] >= 0.9
+
+
+@pytest.mark.slow
+def test_make_bench_runs_on_the_default_backend(tmp_path):
+    """``make bench``'s rows all compose and run (its rows name the backend each needs):
+    a tiny run of every row but the peer, the scaling table and the sweep."""
+    from tests.conftest import run_module
+
+    out = tmp_path / "bench.md"
+    done = run_module(
+        "scripts.bench",
+        *("--no-scaling", "--no-sweep", "--no-peer", "--repeats", "1"),
+        *("--frames", "2048", "--warmup", "2048", "--out", str(out)),
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    table = out.read_text()
+    for row in ("(the default: batched engine)", "env.backend=gym`", "async_collection=true"):
+        assert row in table, row
