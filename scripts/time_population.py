@@ -1,6 +1,6 @@
 """Where a stacked population's iteration goes, section by section.
 
-    python scripts/time_population.py K FRAMES [ENV]
+    python scripts/time_population.py K FRAMES [ENV] [OVERRIDES ...]   (e.g. env.backend=gym)
 
 Trains K default runs (seeds 0..K-1) for FRAMES frames each as one population
 (``infodist.loop.population``) with wall-clock timers around its collection, update and
@@ -19,6 +19,7 @@ from typing import Any
 from time_sections import timed  # scripts/ is on the path when run as a script
 
 from infodist.config import compose
+from infodist.envs.batched.torchrl_env import BatchedMiniGridEnv
 from infodist.envs.vector_env import MiniGridVecEnv
 from infodist.loop.population import PopulationTrainer
 
@@ -28,7 +29,7 @@ def timed_in_place(owner: Any, name: str, totals: dict[str, float], key: str) ->
     setattr(owner, name, timed(totals, key, getattr(owner, name)))
 
 
-def main(size: int, frames: int, env: str) -> None:
+def main(size: int, frames: int, env: str, extra: list[str]) -> None:
     root = tempfile.mkdtemp()
     overrides = ["eval.every_frames=0", "eval.episodes=1", "progress=false", "raw_fps_frames=0"]
     cfgs = [
@@ -39,16 +40,20 @@ def main(size: int, frames: int, env: str) -> None:
                 f"seed={s}",
                 f"total_frames={frames}",
                 *overrides,
+                *extra,
             ]
         )
         for s in range(size)
     ]
     population = PopulationTrainer(cfgs)
     totals: dict[str, float] = defaultdict(float)
-    for name in ("rollout", "update", "_sync_runs"):
+    for name in ("collect", "update", "_sync_runs"):
         timed_in_place(population, name, totals, name.strip("_"))
+    # the gym envs' numpy API, or the batched engine's tensor API (the default backend)
     timed_in_place(MiniGridVecEnv, "step_arrays", totals, "env step")
     timed_in_place(MiniGridVecEnv, "reset_arrays", totals, "env reset")
+    timed_in_place(BatchedMiniGridEnv, "step_tensors", totals, "env step")
+    timed_in_place(BatchedMiniGridEnv, "reset_tensors", totals, "env reset")
     timed_in_place(population.encoder, "forward", totals, "encoder forward (policy, GAE, loss)")
     timed_in_place(population.loss_module, "forward", totals, "ClipPPOLoss forward")
     start = time.perf_counter()
@@ -63,4 +68,5 @@ def main(size: int, frames: int, env: str) -> None:
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]), int(sys.argv[2]), sys.argv[3] if len(sys.argv) > 3 else "multiroom_n2")
+    env_name = sys.argv[3] if len(sys.argv) > 3 else "multiroom_n2"
+    main(int(sys.argv[1]), int(sys.argv[2]), env_name, sys.argv[4:])

@@ -77,7 +77,10 @@ class Layouts:
 def encode_layout(env: gym.Env) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The current state of a (reset, not yet stepped) gym env as ``(grid, contents, agent)``."""
     u = env.unwrapped
-    grid = u.grid.encode()
+    # reset's observation already encoded the grid (the project envs' kept ``GridCodes``, a
+    # fifth of a layout's cost): copy it rather than encode the grid a second time
+    codes = getattr(u, "_codes", None)
+    grid = codes.inner.copy() if codes is not None else u.grid.encode()
     contents = np.zeros_like(grid)
     for cell, obj in enumerate(u.grid.grid):
         if obj is not None and obj.type == "box" and obj.contains is not None:
