@@ -80,3 +80,29 @@ def test_matches_minigrid_on_cluttered_grids() -> None:
                 expected = MiniGridEnv.gen_obs(u)["image"]
                 actual = codes.egocentric(x, y, u.agent_dir, u.carrying)
                 assert_same(actual, expected, f"agent at {(x, y)} facing {u.agent_dir}")
+
+
+def test_encode_grid_is_minigrids_encode_on_non_square_cluttered_grids() -> None:
+    """``encode_grid`` (GridCodes' and the layouts' encoder) against ``Grid.encode``: every
+    object kind and door state, on grids wider than tall so that [x, y] order matters."""
+    from infodist.envs.fast_obs import encode_grid
+
+    rng = np.random.default_rng(1)
+    makers = [
+        lambda: None,
+        Wall,
+        lambda: Door("red", is_open=True),
+        lambda: Door("blue"),
+        lambda: Door("green", is_locked=True),
+        lambda: Key("yellow"),
+        lambda: Ball("purple"),
+        lambda: Box("grey", contains=Key("red")),
+        Goal,
+        Lava,
+    ]
+    for width, height in ((9, 5), (4, 11), (13, 13)):
+        grid = Grid(width, height)
+        for x in range(width):
+            for y in range(height):
+                grid.set(x, y, makers[int(rng.integers(len(makers)))]())
+        assert np.array_equal(encode_grid(grid), grid.encode())

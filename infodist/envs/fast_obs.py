@@ -53,6 +53,14 @@ def visibility_tables(size: int) -> tuple[list[int], list[int], np.ndarray]:
     return (seen @ weights).tolist(), (above @ weights).tolist(), bits
 
 
+def encode_grid(grid: Grid) -> np.ndarray:
+    """``grid.encode()`` (no visibility mask) in one pass over the cell list instead of a
+    bounds-checked ``get`` per cell: the same array, about a third of the time."""
+    codes = [_EMPTY if obj is None else obj.encode() for obj in grid.grid]
+    flat = np.array(codes, dtype=np.uint8).reshape(grid.height, grid.width, 3)
+    return np.ascontiguousarray(flat.transpose(1, 0, 2))  # minigrid's [x, y] order
+
+
 class GridCodes:
     """``grid.encode()`` as an array padded with walls, so any view is an in-bounds gather."""
 
@@ -63,7 +71,7 @@ class GridCodes:
         self.codes = np.empty((width + 2 * pad, height + 2 * pad, 3), np.uint8)
         self.codes[:] = _WALL
         self.inner = self.codes[pad : pad + width, pad : pad + height]
-        self.inner[:] = grid.encode()
+        self.inner[:] = encode_grid(grid)
         self._cells = self.codes.reshape(-1, 3)  # a view: flat index (x + pad) * stride + y + pad
         stride = self.codes.shape[1]
         self._origin = pad * stride + pad
