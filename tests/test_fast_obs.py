@@ -12,6 +12,20 @@ from infodist.envs import ENV_NAMES, make_env
 from infodist.envs.fast_obs import GridCodes
 from infodist.envs.oracle import shortest_actions
 
+#: Every cell kind and door state (an empty cell first), for cluttered test grids.
+CELL_MAKERS = [
+    lambda: None,
+    Wall,
+    lambda: Door("red", is_open=True),
+    lambda: Door("blue"),
+    lambda: Door("green", is_locked=True),
+    lambda: Key("yellow"),
+    lambda: Ball("purple"),
+    lambda: Box("grey", contains=Key("red")),
+    Goal,
+    Lava,
+]
+
 
 def assert_same(fast: np.ndarray, slow: np.ndarray, where: str) -> None:
     assert fast.shape == slow.shape and fast.dtype == slow.dtype == np.uint8, where
@@ -53,19 +67,7 @@ def test_matches_minigrid_on_cluttered_grids() -> None:
     env = make_env("multiroom_n2", fast_obs=False)
     env.reset(seed=0)
     u = env.unwrapped
-    makers = [
-        lambda: None,
-        lambda: None,
-        Wall,
-        lambda: Door("red", is_open=True),
-        lambda: Door("blue"),
-        lambda: Door("green", is_locked=True),
-        lambda: Key("yellow"),
-        lambda: Ball("purple"),
-        lambda: Box("grey", contains=Key("red")),
-        Goal,
-        Lava,
-    ]
+    makers = [lambda: None, *CELL_MAKERS]  # empty cells twice as likely
     for _ in range(30):
         grid = Grid(9, 9)
         for x in range(9):
@@ -88,18 +90,7 @@ def test_encode_grid_is_minigrids_encode_on_non_square_cluttered_grids() -> None
     from infodist.envs.fast_obs import encode_grid
 
     rng = np.random.default_rng(1)
-    makers = [
-        lambda: None,
-        Wall,
-        lambda: Door("red", is_open=True),
-        lambda: Door("blue"),
-        lambda: Door("green", is_locked=True),
-        lambda: Key("yellow"),
-        lambda: Ball("purple"),
-        lambda: Box("grey", contains=Key("red")),
-        Goal,
-        Lava,
-    ]
+    makers = CELL_MAKERS
     for width, height in ((9, 5), (4, 11), (13, 13)):
         grid = Grid(width, height)
         for x in range(width):
