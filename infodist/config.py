@@ -106,8 +106,9 @@ class TrainConfig(PPOConfig):
     async_collection: bool = False
     # env.backend=batched: processes generating the run's layouts ahead of time (the same
     # layouts, off the stepping core; a gym reset costs ~1 ms, a tenth of an iteration).
-    # auto: 1 where a core is free beside torch_threads and the run is long enough to repay
-    # the worker's start (>= 50k frames), else 0 (infodist.loop.build.layout_workers)
+    # auto: 1 where a core is free beside torch_threads, the job is not one of a launcher's
+    # parallel jobs, and the run is long enough to repay the worker's start (>= 50k frames);
+    # else 0 (infodist.loop.build.layout_workers)
     layout_workers: Any = "auto"
     # torch device of the whole loop: policy, PPO and, with env.backend=batched, the envs
     # (cpu, cuda, cuda:1, mps, ...); the gym backend's envs stay on the CPU

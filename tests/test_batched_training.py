@@ -73,16 +73,23 @@ def test_same_seed_same_metrics_and_the_seed_matters_on_the_batched_engine(make_
 
 
 def test_layout_workers_auto_uses_a_spare_core_on_long_runs_only(monkeypatch):
+    import multiprocessing
+
+    from infodist.loop import build
     from infodist.loop.build import LAYOUT_WORKER_MIN_FRAMES, layout_workers
 
-    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(build, "available_cores", lambda: 2)
     long = f"total_frames={LAYOUT_WORKER_MIN_FRAMES}"
     assert layout_workers(compose([long])) == 1  # one torch thread, two cores
     assert layout_workers(compose([long, "torch_threads=2"])) == 0  # no spare core
     assert layout_workers(compose([long, "torch_threads=0"])) == 0  # 0: a thread per core
     assert layout_workers(compose(["total_frames=4096"])) == 0  # a worker costs more
     assert layout_workers(compose(["total_frames=4096", "layout_workers=3"])) == 3
-    monkeypatch.setattr(os, "cpu_count", lambda: 1)
+    monkeypatch.setattr(build, "available_cores", lambda: 1)
+    assert layout_workers(compose([long])) == 0
+    # a job in a launcher's worker process: its sibling jobs hold the other cores
+    monkeypatch.setattr(build, "available_cores", lambda: 2)
+    monkeypatch.setattr(multiprocessing, "parent_process", lambda: object())
     assert layout_workers(compose([long])) == 0
     # where the layouts are generated never changes what a run computes
     base = "run_dir=/tmp/unused"

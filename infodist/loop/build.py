@@ -11,6 +11,7 @@ resumes (a resumed run draws fresh layouts).
 from __future__ import annotations
 
 import functools
+import multiprocessing
 import os
 import random
 from dataclasses import dataclass, field
@@ -187,15 +188,26 @@ def batched_unsupported(cfg: DictConfig, hooks: list[TrainingHook]) -> str | Non
 LAYOUT_WORKER_MIN_FRAMES = 50_000
 
 
+def available_cores() -> int:
+    """The cores this process may run on (its affinity: a Slurm or container allocation)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
 def layout_workers(cfg) -> int:
-    """``cfg.layout_workers``, with ``auto`` resolved: one worker where this machine has a
-    core beyond the run's torch threads and the run collects enough frames to repay it."""
+    """``cfg.layout_workers``, with ``auto`` resolved: one worker where this process has a
+    core beyond the run's torch threads and the run collects enough frames to repay it; none
+    in a launcher's worker process (a joblib or process-pool sweep: its sibling jobs hold the
+    other cores). Result-neutral either way: the layouts are the same."""
     value = cfg.get("layout_workers", "auto")
     if value != "auto":
         return int(value)
-    threads = cfg.torch_threads or (os.cpu_count() or 1)
-    spare = (os.cpu_count() or 1) > threads
-    return int(spare and cfg.total_frames >= LAYOUT_WORKER_MIN_FRAMES)
+    if multiprocessing.parent_process() is not None:
+        return 0
+    cores = available_cores()
+    threads = cfg.torch_threads or cores
+    return int(cores > threads and cfg.total_frames >= LAYOUT_WORKER_MIN_FRAMES)
 
 
 def make_batched_collector(
