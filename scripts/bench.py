@@ -239,7 +239,6 @@ def measure(spec: dict[str, Any], threads: int | None = None) -> dict[str, float
 # -- the table --------------------------------------------------------------------------------
 #: Bench-only overrides: InfODist's demonstrations come from the exact oracle, so the timed
 #: loop (proximity inference + online refits + PPO) needs no teacher to be trained first.
-ASYNC_ROW = "ours: `method=sparse env.backend=gym async_collection=true`"
 METHOD_EXTRAS = {
     name: ["method.demonstrator=oracle", "method.quality_layouts=0"]
     for name in ("infodist", "infodist_full", "infodist_control")
@@ -313,6 +312,7 @@ SWEEP_POPULATION = "sweep: stacked populations of gym envs (`env.backend=gym`), 
 DEFAULT_ROW = "ours: `method=sparse` (the default: batched engine)"
 GYM_ROW = "ours: `method=sparse env.backend=gym`"
 IN_PROCESS_ROW = "ours: `method=sparse layout_workers=0`"
+ASYNC_ROW = "ours: `method=sparse env.backend=gym async_collection=true`"
 SWEEP_BATCHED = "sweep: stacked populations on the batched engine (default), 1 per core"
 
 

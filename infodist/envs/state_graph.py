@@ -19,12 +19,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
-from minigrid.core.constants import COLOR_TO_IDX, OBJECT_TO_IDX
 from minigrid.core.world_object import WorldObj
 from minigrid.wrappers import ImgObsWrapper
 
 from infodist.envs import NUM_ACTIONS
-from infodist.envs.batched.observe import ViewTables, egocentric
+from infodist.envs.batched.observe import ViewTables, egocentric, full_grid
 from infodist.envs.fast_obs import FullGridObs, GridCodes
 from infodist.envs.oracle import (
     _GOAL_REACHED,
@@ -43,7 +42,6 @@ __all__ = ["StateGraph", "build_state_graph", "NUM_ACTIONS_MODELLED"]
 #: ``NUM_ACTIONS`` MiniGrid actions, left .. toggle. The last, ``done``, never changes the
 #: state, so it has no column (a per-action array over all actions appends "stay" for it).
 NUM_ACTIONS_MODELLED = NUM_ACTIONS - 1
-AGENT, RED = OBJECT_TO_IDX["agent"], COLOR_TO_IDX["red"]
 #: Distance of states from which the goal cannot be reached (lava deaths).
 UNREACHABLE = np.iinfo(np.int32).max
 #: Room labels of :attr:`StateGraph.room`.
@@ -167,12 +165,12 @@ class _Renderer:
         u, width = self.u, self.problem.width
         codes = GridCodes(u.grid, u.agent_view_size)
         xs, ys = cells % width, cells // width
-        full = np.repeat(codes.inner[None], len(cells), axis=0)
-        full[np.arange(len(cells)), xs, ys] = np.stack(
-            [np.full_like(directions, AGENT), np.full_like(directions, RED), directions], 1
-        )
+        # one grid per pose, as a broadcast view: full_grid clones it into dense memory
+        scene = torch.from_numpy(codes.inner).expand(len(cells), -1, -1, -1)
+        dirs = torch.from_numpy(directions)
+        full = full_grid(scene, torch.from_numpy(xs), torch.from_numpy(ys), dirs).numpy()
         if self.view_kind == "full":
-            return full, full.copy()
+            return full, full  # the caller copies each row out
         stride = codes.codes.shape[1]
         flat = np.concatenate([codes.codes.reshape(-1, 3), np.zeros((1, 3), np.uint8)])
         pad = u.agent_view_size - 1
@@ -180,9 +178,7 @@ class _Renderer:
         held = np.zeros(3, np.uint8) if u.carrying is None else np.array(u.carrying.encode())
         carrying = torch.from_numpy(np.repeat(held[None].astype(np.uint8), len(cells), 0))
         tables = _view_tables(u.agent_view_size, stride)
-        views = egocentric(
-            torch.from_numpy(flat), index, torch.from_numpy(directions), carrying, tables
-        )
+        views = egocentric(torch.from_numpy(flat), index, dirs, carrying, tables)
         return views.numpy(), full
 
     @property

@@ -20,6 +20,7 @@ order, so generation leaves the step path (and the stepping core).
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass
 from multiprocessing import get_all_start_methods, get_context
@@ -107,13 +108,21 @@ def encode_off_path(env: gym.Env) -> np.ndarray:
     return cells
 
 
-def generate_seeds(env: gym.Env, seeds: list[int], offpath: bool = False) -> Layouts:
+def generate_seeds(
+    env: gym.Env,
+    seeds: list[int],
+    offpath: bool = False,
+    each: Callable[[gym.Env], object] | None = None,
+) -> Layouts:
     """The layouts ``env.reset(seed=s)`` draws, one per seed (``offpath``: with their off-path
-    cells, which cost the oracle's search per layout)."""
+    cells, which cost the oracle's search per layout); ``each`` is called with the env just
+    reset to every layout (per-layout data a caller needs from the gym env, e.g. a plan)."""
     grids, contents, agents, off = [], [], [], []
     for seed in seeds:
         env.reset(seed=seed)
         grid, content, agent = encode_layout(env)
+        if each is not None:
+            each(env)
         grids.append(grid)
         contents.append(content)
         agents.append(agent)

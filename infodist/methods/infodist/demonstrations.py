@@ -31,7 +31,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from infodist.envs import make_env
 from infodist.envs.batched import BatchedEngine, LayoutStream
-from infodist.envs.batched.layouts import Layouts, encode_layout, layout_env
+from infodist.envs.batched.layouts import generate_seeds, layout_env
 from infodist.envs.oracle import shortest_actions
 from infodist.errors import InfodistError
 from infodist.loop.checkpoint import atomic_torch_save, load_checkpoint
@@ -174,25 +174,20 @@ def play_batched(
 ) -> list[tuple[np.ndarray, bool]]:
     """:func:`play_episode` of every layout seed at once on the batched engine: per episode
     its states (terminal one included) and whether it succeeded, in the seeds' order."""
-    env = layout_env(env_name)
-    parts, prepared = [], []
-    for seed in layout_seeds:
-        env.reset(seed=seed)
-        parts.append(encode_layout(env))
-        prepared.append(demonstrator.prepare(env))
-    grid, contents, agent = (np.stack(p) for p in zip(*parts, strict=True))
+    prepared: list = []
+    layouts = generate_seeds(
+        layout_env(env_name),
+        layout_seeds,
+        each=lambda env: prepared.append(demonstrator.prepare(env)),
+    )
     stream = LayoutStream(env_name, 0)
-    stream.preload(Layouts(grid, contents, agent))
+    stream.preload(layouts)
     k = len(layout_seeds)
     engine = BatchedEngine(stream, k, device)
     engine.reset()
     full = full_obs or full_grid
-
-    def record(view: torch.Tensor, image: torch.Tensor | None) -> torch.Tensor:
-        return image if full_grid else view
-
     obs = engine.observe_full() if full_obs else engine.observe()
-    states = [record(obs, engine.observe_full() if full_grid else None)]
+    states = [engine.observe_full() if full_grid else obs]
     active = torch.ones(k, dtype=torch.bool, device=engine.device)
     lengths = torch.zeros(k, dtype=torch.int64, device=engine.device)
     success = torch.zeros(k, dtype=torch.bool, device=engine.device)
@@ -201,7 +196,7 @@ def play_batched(
         actions = demonstrator.act_batch(obs, t, prepared)
         result = engine.step(actions, full=full, reset_done=False)
         obs = result.full if full_obs else result.observation
-        states.append(record(obs, result.full))
+        states.append(result.full if full_grid else obs)
         lengths += active.long()
         success |= active & result.terminated & (result.reward > 0)
         active &= ~(result.terminated | result.truncated)
