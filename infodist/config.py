@@ -110,6 +110,11 @@ class TrainConfig(PPOConfig):
     # parallel jobs, and the run is long enough to repay the worker's start (>= 50k frames);
     # else 0 (infodist.loop.build.layout_workers)
     layout_workers: Any = "auto"
+    # env.backend=batched: run the engine's transition as one torch.compile'd graph (on CPU
+    # needs a C++ compiler; the first step compiles, ~10-20 s, cached on disk for later
+    # runs). The same transitions (tests/test_batched_env.py); pays on long runs
+    # (docs/benchmarks.md). Population runs share their leader's.
+    compile_env: bool = False
     # torch device of the whole loop: policy, PPO and, with env.backend=batched, the envs
     # (cpu, cuda, cuda:1, mps, ...); the gym backend's envs stay on the CPU
     device: str = "cpu"
@@ -219,6 +224,11 @@ def validate(cfg: DictConfig) -> None:
         raise ConfigError(
             f"num_workers={cfg.num_workers}, pipeline={cfg.pipeline} apply to env.backend=gym: "
             "the batched engine steps every env in the training process"
+        )
+    if cfg.get("compile_env", False) and backend != "batched":
+        raise ConfigError(
+            "compile_env=true compiles the batched engine's step, and this run has "
+            f"env.backend={backend}; use env.backend=batched or compile_env=false"
         )
     workers = cfg.get("layout_workers", "auto")
     _require(

@@ -314,6 +314,8 @@ GYM_ROW = "ours: `method=sparse env.backend=gym`"
 IN_PROCESS_ROW = "ours: `method=sparse layout_workers=0`"
 ASYNC_ROW = "ours: `method=sparse env.backend=gym async_collection=true`"
 SWEEP_BATCHED = "sweep: stacked populations on the batched engine (default), 1 per core"
+COMPILED_ROW = "ours: `method=sparse compile_env=true` (the compile in the warm-up)"
+SWEEP_COMPILED = "sweep: stacked populations on the compiled batched engine, 1 per core"
 
 
 def default_layout_workers(total_frames: int = 200_000) -> int:
@@ -340,6 +342,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--no-async", action="store_true", help="skip the async_collection=true row"
     )
+    parser.add_argument("--no-compiled", action="store_true", help="skip the compile_env=true rows")
     parser.add_argument("--population", type=int, default=8, help="runs per stacked population")
     parser.add_argument("--cores", type=int, default=os.cpu_count() or 1, help="sweep jobs")
     parser.add_argument("--out", type=Path, default=None, help="also write the table here")
@@ -390,6 +393,9 @@ def main(argv: list[str] | None = None) -> int:
         if workers_default:
             specs[IN_PROCESS_ROW] = with_extra(ours("sparse", n), "layout_workers=0")
         specs[GYM_ROW] = ours("sparse", n, gym=True)
+        if not args.no_compiled:
+            compiled = with_extra(ours("sparse", n), f"layout_workers={workers_default}")
+            specs[COMPILED_ROW] = with_extra(compiled, "compile_env=true")
     if not args.no_async:
         specs[ASYNC_ROW] = with_extra(ours("sparse", n, gym=True), "async_collection=true")
     if not args.no_peer:
@@ -422,6 +428,11 @@ def main(argv: list[str] | None = None) -> int:
             **specs[SWEEP_POPULATION],
             "extra": [f"num_steps={args.num_steps}", "env.backend=batched"],
         }
+        if not args.no_compiled:
+            specs[SWEEP_COMPILED] = {
+                **specs[SWEEP_BATCHED],
+                "extra": [*specs[SWEEP_BATCHED]["extra"], "compile_env=true"],
+            }
     results = measure_all(specs, args.repeats)
 
     command = " ".join(argv if argv is not None else sys.argv[1:])
@@ -461,6 +472,9 @@ def main(argv: list[str] | None = None) -> int:
     if GYM_ROW in results and DEFAULT_ROW in results:
         gain = results[DEFAULT_ROW]["fps"] / results[GYM_ROW]["fps"]
         lines += ["", f"The default batched engine runs at {gain:.2f}x the gym backend's loop."]
+    if COMPILED_ROW in results and DEFAULT_ROW in results:
+        gain = results[COMPILED_ROW]["fps"] / results[DEFAULT_ROW]["fps"]
+        lines += ["", f"`compile_env=true` (opt-in): {gain:.2f}x the default's frames/s."]
     if IN_PROCESS_ROW in results and DEFAULT_ROW in results:
         gain = results[DEFAULT_ROW]["fps"] / results[IN_PROCESS_ROW]["fps"]
         lines += ["", f"Layouts from a worker: {gain:.2f}x generating them in the loop's process."]
@@ -482,7 +496,15 @@ def main(argv: list[str] | None = None) -> int:
             "| row | frames/s (median) | min-max | / plain-minigrid raw | peak memory (MB, RSS) |",
             "|---|---:|---:|---:|---:|",
         ]
-        for name in (SWEEP_RAW, SWEEP_RAW_FAST, SWEEP_SOLO, SWEEP_POPULATION, SWEEP_BATCHED):
+        sweep_rows = (
+            SWEEP_RAW,
+            SWEEP_RAW_FAST,
+            SWEEP_SOLO,
+            SWEEP_POPULATION,
+            SWEEP_BATCHED,
+            SWEEP_COMPILED,
+        )
+        for name in sweep_rows:
             if name not in results:
                 continue
             row = results[name]

@@ -25,7 +25,7 @@ import time
 import torch
 
 from infodist.config import compose
-from infodist.loop.ppo import make_minibatch_buffer
+from infodist.loop.ppo import EpochMinibatches
 from infodist.loop.trainer import Trainer
 from infodist.stages.cache import prepare
 
@@ -48,7 +48,7 @@ def rate(overrides: list[str], iterations: int) -> float:
         )
         trainer = Trainer(prepare(cfg))
         collector = trainer.make_collector()
-        buffer = make_minibatch_buffer(cfg.num_envs * cfg.num_steps, cfg.minibatch_size)
+        buffer = EpochMinibatches(cfg.minibatch_size)
         batches = iter(collector)
         for i in range(WARMUP + iterations):
             if i == WARMUP:

@@ -26,7 +26,7 @@ import torch
 
 from infodist.config import compose
 from infodist.loop import trainer as trainer_module
-from infodist.loop.ppo import make_minibatch_buffer
+from infodist.loop.ppo import EpochMinibatches
 from infodist.loop.tensor_rollout import TensorRollout
 from infodist.loop.trainer import Trainer
 from infodist.stages.cache import prepare
@@ -112,7 +112,7 @@ def main() -> None:
             if hasattr(collector, "_policy"):  # absent before the second speed round
                 collector._policy = timed(totals, "collect: policy", collector._policy)
         batches = iter(collector)
-        buffer = make_minibatch_buffer(cfg.num_envs * cfg.num_steps, cfg.minibatch_size)
+        buffer = EpochMinibatches(cfg.minibatch_size)
         with ExitStack() as stack:
             for owner, name, key in timed_sections(trainer, buffer):
                 stack.enter_context(patched(owner, name, totals, key))

@@ -4,14 +4,18 @@
 # frames per wall second. Compare with the raw rows of `make bench` (plain minigrid on the
 # same cores) measured in the same sitting.
 # Usage: bash scripts/time_sweep.sh [FRAMES] [BACKENDS]   (defaults: 102400 "gym batched")
+# A backend "compiled" is env.backend=batched compile_env=true (each population process
+# compiles the engine's step once; the compile is in the wall clock).
 set -euo pipefail
 frames=${1:-102400}; backends=${2:-gym batched}
 PY=${PY:-.venv/bin/python}
 root=$(mktemp -d)
 for backend in $backends; do
+  options=(env.backend="$backend")
+  [ "$backend" = compiled ] && options=(env.backend=batched compile_env=true)
   start=$(date +%s.%N)
   $PY -m infodist.train -m hydra/launcher=population method=sparse seed=0,1,2,3,4,5,6,7 \
-    total_frames="$frames" env.backend="$backend" progress=false raw_fps_frames=0 \
+    total_frames="$frames" "${options[@]}" progress=false raw_fps_frames=0 \
     cache_dir="$root/cache" hydra.sweep.dir="$root/$backend" > "$root/$backend.log" 2>&1
   end=$(date +%s.%N)
   grep -h "groups" "$root/$backend.log" | tail -1 || true

@@ -126,10 +126,15 @@ def assert_same_obs(out: dict[str, np.ndarray], twin: Twin, where: str) -> None:
         assert np.array_equal(out["full_grid"][i], full), f"{where} env {i}: full grid"
 
 
-def run_lockstep(name: str, num_envs: int, steps: int, policy: str, seed: int = 0) -> dict:
+def run_lockstep(
+    name: str, num_envs: int, steps: int, policy: str, seed: int = 0, compile: bool = False
+) -> dict:
     """Step the batched env and its gym twin with the same actions; compare everything."""
     rng = np.random.default_rng(seed)
-    env = make_batched_env(name, num_envs, seed=seed, device=DEVICE, full_grid=True)
+    env = make_batched_env(
+        name, num_envs, seed=seed, device=DEVICE, full_grid=True, compile_step=compile
+    )
+    assert env.engine.compiled is compile
     twin = Twin(name, num_envs, seed)
     for i in range(num_envs):
         twin.reset(i, policy, rng)
@@ -191,6 +196,20 @@ def test_10k_transitions_match_gym(name: str, policy: str) -> None:
     counts = run_lockstep(name, num_envs=50, steps=200, policy=policy, seed=11)
     assert counts["transitions"] == 10_000
     print(name, policy, counts)
+
+
+def test_the_compiled_engine_matches_gym() -> None:
+    """``compile_env=true``: the torch.compile'd transition is the gym env's, step for step
+    (keys, doors, resets; one compile, ~10 s)."""
+    counts = run_lockstep("multiroom_key", num_envs=8, steps=60, policy="mixed", compile=True)
+    assert counts["episodes"] >= 8 and counts["successes"] >= 1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", TASKS)
+def test_the_compiled_engine_matches_gym_on_every_task(name: str) -> None:
+    counts = run_lockstep(name, num_envs=50, steps=200, policy="mixed", seed=12, compile=True)
+    assert counts["transitions"] == 10_000
 
 
 # -- hand-picked cases -----------------------------------------------------------------------

@@ -96,6 +96,18 @@ def test_layout_workers_auto_uses_a_spare_core_on_long_runs_only(monkeypatch):
     assert stage_key(compose([base, "layout_workers=2"])) == stage_key(compose([base]))
 
 
+def test_a_run_on_the_compiled_engine_is_the_eager_engines_run(make_cfg, tmp_path):
+    """``compile_env=true`` changes no number: the same metrics as the eager engine's run."""
+    for name, compiled in (("eager", False), ("compiled", True)):
+        overrides = (BATCHED, "env=multiroom_n1", f"compile_env={compiled}")
+        trainer = Trainer(make_cfg(*overrides, run_dir=tmp_path / name))
+        collector = trainer.make_collector()
+        assert collector.env.engine.compiled is compiled
+        collector.shutdown()
+        trainer.train()
+    assert rows(tmp_path / "compiled") == rows(tmp_path / "eager")
+
+
 def test_a_batched_run_resumes(make_cfg, tmp_path):
     Trainer(make_cfg(BATCHED, "env=multiroom_n1", run_dir=tmp_path / "r")).train()
     resumed = Trainer(
@@ -129,6 +141,7 @@ def test_the_backend_is_part_of_a_stage_key_only_away_from_gym():
         (("device=gpu0",), "device must be a torch device"),
         (("device=cuda",), "cuda"),
         ((BATCHED, "num_workers=2"), "apply to env.backend=gym"),
+        (("env.backend=gym", "compile_env=true"), "compile_env=true compiles the batched"),
     ],
 )
 def test_bad_backend_or_device_is_refused_in_one_line(make_cfg, overrides, message):

@@ -97,6 +97,23 @@ def test_on_the_batched_engine_population_runs_are_their_solo_runs(tmp_path):
     )
 
 
+def test_a_population_on_the_compiled_engine_is_the_eager_population(tmp_path):
+    """``compile_env=true`` reaches the population's one engine and changes no number."""
+    batched = ("env.backend=batched",)
+    runs = {}
+    for tag, flag in (("eager", False), ("compiled", True)):
+        cfgs = [cfg_for(tmp_path, tag, s, *batched, f"compile_env={flag}") for s in SEEDS[:2]]
+        trainer = PopulationTrainer(cfgs)
+        (collection,) = trainer.make_collection()
+        assert collection.env.engine.compiled is flag
+        collection.env.close()
+        trainer.train()
+        runs[tag] = [metrics(tmp_path, tag, s) for s in SEEDS[:2]]
+    for eager, compiled in zip(runs["eager"], runs["compiled"], strict=True):
+        exact = [c for c in eager.columns if not c.startswith("time/")]
+        pd.testing.assert_frame_equal(eager[exact], compiled[exact])
+
+
 def test_a_population_run_resumes_alone_and_a_solo_run_in_a_population(tmp_path, monkeypatch):
     """Interrupt after update 2, resume the other way: the run is the one resumed solo."""
     original = Trainer.end_iteration

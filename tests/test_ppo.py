@@ -16,21 +16,27 @@ def minibatch() -> TensorDict:
     return ppo_minibatch(64)
 
 
-def test_shared_encoder_loss_matches_two_pass_loss():
-    torch.manual_seed(0)
-    model = make_actor_critic((7, 7, 3), 7)
-    cfg = PPOConfig()
-    fast = make_ppo_loss(model, cfg)
-    reference = ClipPPOLoss(
+def torchrl_loss(model, critic, cfg: PPOConfig) -> ClipPPOLoss:
+    """TorchRL's ClipPPOLoss at its defaults (functional) with torch-ac's settings."""
+    loss = ClipPPOLoss(
         actor_network=model.get_policy_operator(),
-        critic_network=model.get_value_operator(),
+        critic_network=critic,
         clip_epsilon=cfg.clip_epsilon,
         entropy_coeff=cfg.entropy_coef,
         critic_coeff=cfg.value_coef,
         loss_critic_type="l2",
         clip_value=cfg.clip_value_loss,
     )
-    reference.set_keys(sample_log_prob="action_log_prob")
+    loss.set_keys(sample_log_prob="action_log_prob")
+    return loss
+
+
+def test_shared_encoder_loss_matches_two_pass_loss():
+    torch.manual_seed(0)
+    model = make_actor_critic((7, 7, 3), 7)
+    cfg = PPOConfig()
+    fast = make_ppo_loss(model, cfg)
+    reference = torchrl_loss(model, model.get_value_operator(), cfg)
     out_fast, out_ref = fast(minibatch()), reference(minibatch())
     for key in out_ref.keys():  # noqa: SIM118 (iterating a TensorDict yields rows)
         torch.testing.assert_close(out_fast[key], out_ref[key])
@@ -39,6 +45,27 @@ def test_shared_encoder_loss_matches_two_pass_loss():
     grads_ref = torch.autograd.grad(loss_total(out_ref), params)
     for a, b in zip(grads_fast, grads_ref, strict=True):
         torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-7)
+
+
+def test_the_unfunctionalised_loss_is_torchrls_default_loss_bit_for_bit():
+    """``make_ppo_loss`` calls the networks as they are (``functional=False``): the same
+    losses and gradients as TorchRL's default, which swaps a parameter copy in per call."""
+    torch.manual_seed(0)
+    model = make_actor_critic((7, 7, 3), 7)
+    cfg = PPOConfig()
+    ours = make_ppo_loss(model, cfg)
+    assert not ours.functional
+    default = torchrl_loss(model, model.get_value_head(), cfg)
+    assert default.functional
+    out_ours, out_default = ours(minibatch()), default(minibatch())
+    for key in out_default.keys():  # noqa: SIM118 (iterating a TensorDict yields rows)
+        assert torch.equal(out_ours[key], out_default[key]), key
+    params = list(model.parameters())
+    assert [id(p) for p in ours.parameters()] == [id(p) for p in params]
+    grads_ours = torch.autograd.grad(loss_total(out_ours), params)
+    grads_default = torch.autograd.grad(loss_total(out_default), params)
+    for a, b in zip(grads_ours, grads_default, strict=True):
+        assert torch.equal(a, b)
 
 
 def test_loss_total_sums_only_loss_terms():
@@ -119,3 +146,40 @@ def test_gae_equals_the_textbook_recursion_on_a_collected_batch():
     )
     torch.testing.assert_close(batch.get("advantage").squeeze(-1), advantage)
     torch.testing.assert_close(batch.get("value_target").squeeze(-1), target)
+
+
+def test_epoch_minibatches_are_torchrls_sampler_without_replacement_draw_for_draw():
+    """The same minibatches as the replay buffer this loop used (and the same draws from
+    torch's RNG, so the runs after it are the same), and every frame once per epoch."""
+    from torchrl.data import LazyTensorStorage, SamplerWithoutReplacement, TensorDictReplayBuffer
+
+    from infodist.loop.ppo import EpochMinibatches
+
+    frames, size, epochs = 100, 32, 3  # minibatches 32, 32, 32, 4
+    batch = TensorDict({"frame": torch.arange(frames)}, [frames])
+    buffer = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(frames),
+        sampler=SamplerWithoutReplacement(drop_last=False),
+        batch_size=size,
+    )
+    ours = EpochMinibatches(size)
+    drawn = {}
+    for name in ("torchrl", "ours"):
+        torch.manual_seed(0)
+        rows = []
+        for _update in range(2):
+            if name == "torchrl":
+                buffer.empty()
+                buffer.extend(batch)
+            else:
+                ours.load(batch)
+            for _ in range(epochs * 4):
+                sample = buffer.sample() if name == "torchrl" else ours.sample()
+                rows.append(sample.get("frame").tolist())
+        drawn[name] = (rows, torch.rand(3))  # the RNG state after both updates
+    assert drawn["ours"][0] == drawn["torchrl"][0]
+    assert torch.equal(drawn["ours"][1], drawn["torchrl"][1])
+    rows = drawn["ours"][0]
+    assert [len(r) for r in rows[:4]] == [32, 32, 32, 4]
+    for epoch in range(2 * epochs):
+        assert sorted(sum(rows[4 * epoch : 4 * epoch + 4], [])) == list(range(frames))

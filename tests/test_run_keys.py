@@ -28,6 +28,8 @@ NEUTRAL_OVERRIDES = (
     "fast_rollout=false",
     "raw_fps_frames=100",
     "eval.num_envs=3",
+    "compile_env=true",
+    "layout_workers=2",
 )
 
 

@@ -179,6 +179,28 @@ def test_resume_from_an_older_checkpoint_format(make_cfg, tmp_path):
         Trainer(make_cfg("total_frames=384", run_dir=run_dir))
 
 
+def test_resume_from_a_checkpoint_of_the_functional_ppo_loss(make_cfg, tmp_path):
+    """Checkpoints written while ClipPPOLoss was functionalised name the loss's parameters
+    ``actor_network_params.*`` / ``critic_network_params.*``: they resume all the same."""
+    import torch
+
+    run_dir = tmp_path / "run"
+    Trainer(make_cfg(run_dir=run_dir)).train()
+    path = run_dir / CHECKPOINT_NAME
+    state = load_checkpoint(path)
+    legacy = {
+        key.replace("actor_network.", "actor_network_params.", 1).replace(
+            "critic_network.", "critic_network_params.", 1
+        ): value
+        for key, value in state["loss"].items()
+    }
+    assert any(key.startswith("actor_network_params.") for key in legacy)
+    state["loss"] = legacy
+    torch.save(state, path)
+    resumed = Trainer(make_cfg("total_frames=384", run_dir=run_dir))
+    assert resumed.resumed and resumed.ctx.frames == 256
+
+
 def test_resume_refuses_a_checkpoint_of_other_networks(make_cfg, tmp_path):
     import torch
 

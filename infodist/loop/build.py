@@ -231,6 +231,7 @@ def make_batched_collector(
         full_obs=cfg.env.full_obs,
         full_grid=full_grid,
         layout_workers=layout_workers(cfg),
+        compile_step=bool(cfg.get("compile_env", False)),
         **options,
     )
     steps = [step for hook in hooks for step in hook.tensor_steps()]

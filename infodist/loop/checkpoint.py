@@ -14,6 +14,7 @@ import json
 import pickle
 import random
 import zipfile
+from collections import OrderedDict
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -165,6 +166,23 @@ def read_meta(path: str | Path) -> dict[str, Any] | None:
     return meta
 
 
+#: Loss-state key parts of checkpoints written while ``make_ppo_loss`` was functional.
+LEGACY_LOSS_KEY_PARTS = {
+    "actor_network_params": "actor_network",
+    "critic_network_params": "critic_network",
+}
+
+
+def loss_state(saved: dict[str, Any]) -> dict[str, Any]:
+    """A loss module's saved state under today's keys: checkpoints written before the PPO
+    loss called its networks unfunctionalised (``make_ppo_loss``) name the same parameters
+    ``actor_network_params.*`` and ``critic_network_params.*``."""
+    return OrderedDict(
+        (".".join(LEGACY_LOSS_KEY_PARTS.get(part, part) for part in key.split(".")), value)
+        for key, value in saved.items()
+    )
+
+
 def restore_run(parts: RunParts, progress: RunProgress, path: Path) -> tuple[bool, int | None]:
     """Load the checkpoint at ``path`` into a run's parts and progress, if there is one;
     returns (resumed, frames_to_threshold). Restores the RNG streams last."""
@@ -188,7 +206,7 @@ def restore_run(parts: RunParts, progress: RunProgress, path: Path) -> tuple[boo
         )
     try:
         parts.model.load_state_dict(state["model"])
-        parts.loss_module.load_state_dict(state["loss"])
+        parts.loss_module.load_state_dict(loss_state(state["loss"]))
         parts.optimizer.load_state_dict(state["optimizer"])
         for hook, hook_state in zip(hooks, state["hooks"], strict=True):
             hook.load_state_dict(hook_state)

@@ -172,7 +172,7 @@ class PopulationTrainer:
         )
         self.optimizer = make_optimizer(self.loss_module, self.ppo)
         self.params = list(self.optimizer.param_groups[0]["params"])
-        self.gae = make_gae(self.model, self.ppo)
+        self.gae = make_gae(self.model, self.ppo, run_dims=1)
         leaves = network_leaves(self.model)
         self.encoder, self.actor_head = leaves[0].module, leaves[1].module
         # Per run, once: (stacked network, the run's own copy) and the run's parameters in
@@ -243,6 +243,7 @@ class PopulationTrainer:
                 first.num_steps,
                 first.device,
                 first.env.full_obs,
+                compile=bool(first.get("compile_env", False)),
             )
         ]
 
@@ -313,8 +314,8 @@ class PopulationTrainer:
 
     def _minibatch_orders(self, frames: int) -> torch.Tensor:
         """``[K, epochs, frames]``: each run's frame order per epoch, drawn from its own stream
-        exactly as its solo run's minibatch buffer draws them (``ppo.make_minibatch_buffer``:
-        TorchRL's ``SamplerWithoutReplacement`` takes a ``randperm`` at an epoch's first
+        exactly as its solo run's minibatches draw them (``ppo.EpochMinibatches``, TorchRL's
+        ``SamplerWithoutReplacement``'s draws: it takes a ``randperm`` at an epoch's first
         sample and another once the epoch is used up, so ``epochs + 1`` per update, the last
         unused), so run k's minibatch m of an epoch is the solo run's; one gather then takes
         every run's minibatch from the stacked batch (no per-run buffer, no per-step stack)."""

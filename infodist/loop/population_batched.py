@@ -36,11 +36,17 @@ class BatchedPopulationRollout:
         steps: int,
         device: torch.device | str,
         full_obs: bool,
+        compile: bool = False,
     ) -> None:
         self.k, self.n, self.steps = len(seeds), num_envs, steps
         layouts = PartitionedStream(env_name, list(seeds), num_envs)
         self.env = BatchedMiniGridEnv(
-            env_name, self.k * num_envs, device=device, full_obs=full_obs, layouts=layouts
+            env_name,
+            self.k * num_envs,
+            device=device,
+            full_obs=full_obs,
+            layouts=layouts,
+            compile_step=compile,
         )
         self._current = self.env.reset_tensors()
 

@@ -8,11 +8,10 @@ from typing import Any
 
 import torch
 from tensordict import TensorDictBase
-from torchrl.data import LazyTensorStorage, SamplerWithoutReplacement, TensorDictReplayBuffer
 from torchrl.modules import ActorValueOperator
 from torchrl.objectives import ClipPPOLoss, LossModule
-from torchrl.objectives.value import GAE
 
+from infodist.loop.advantage import CollectedBatchGAE
 from infodist.loop.models import EMBED_KEY, FEATURES_KEY, LOGITS_KEY
 
 #: Network outputs stored at collection time; the loss recomputes them with gradients.
@@ -46,6 +45,11 @@ def make_ppo_loss(model: ActorValueOperator, ppo: PPOConfig, **options: Any) -> 
     are identical and the gradients equal up to float summation order). ``ppo_update``
     drops any stored ``embedding`` first, so a stale one can never be read. ``options``
     go to ``ClipPPOLoss`` as they are (a population's ``reduction``).
+
+    ``functional=False``: the loss calls the networks as they are. TorchRL's default
+    (functional) swaps a copy of the parameters into the modules around every call, which
+    costs per minibatch and buys nothing here (no target networks); the same parameters,
+    losses and gradients (``tests/test_ppo.py``).
     """
     loss = ClipPPOLoss(
         actor_network=model.get_policy_operator(),
@@ -56,6 +60,7 @@ def make_ppo_loss(model: ActorValueOperator, ppo: PPOConfig, **options: Any) -> 
         loss_critic_type="l2",
         normalize_advantage=ppo.normalize_advantage,
         clip_value=ppo.clip_value_loss,
+        functional=False,
         **options,
     )
     loss.set_keys(sample_log_prob="action_log_prob")
@@ -66,31 +71,54 @@ def make_ppo_loss(model: ActorValueOperator, ppo: PPOConfig, **options: Any) -> 
 make_ppo_loss.poolable = True  # type: ignore[attr-defined]
 
 
-def make_gae(model: ActorValueOperator, cfg: PPOConfig) -> GAE:
+def make_gae(model: ActorValueOperator, cfg: PPOConfig, run_dims: int = 0) -> CollectedBatchGAE:
     """GAE over a [num_envs, steps] batch; bootstraps on truncation, not on termination.
 
-    ``shifted=False``: the critic is evaluated on ``("next", "observation")`` itself. TorchRL
-    0.15's ``shifted=True`` (next values read off the following row) gives the last step of
-    every env whose episode ended mid-batch its own value as the next value instead of
-    ``V(s')`` (tests/test_ppo.py shows it on a 6-step batch); MiniGrid's failed episodes all
-    end that way, by time-out.
+    ``shifted=False`` semantics: the critic is evaluated on ``("next", "observation")``
+    itself. TorchRL 0.15's ``shifted=True`` (next values read off the following row) gives
+    the last step of every env whose episode ended mid-batch its own value as the next value
+    instead of ``V(s')`` (tests/test_ppo.py shows it on a 6-step batch); MiniGrid's failed
+    episodes all end that way, by time-out. ``CollectedBatchGAE`` computes exactly those
+    values with one plain critic pass (``infodist.loop.advantage``); ``run_dims=1`` for a
+    stacked population's ``[K, envs, steps]`` batch.
     """
-    return GAE(
-        gamma=cfg.gamma,
-        lmbda=cfg.gae_lambda,
-        value_network=model.get_value_operator(),
-        average_gae=False,
-        shifted=False,
+    return CollectedBatchGAE(
+        model.get_value_operator(), gamma=cfg.gamma, lmbda=cfg.gae_lambda, run_dims=run_dims
     )
 
 
-def make_minibatch_buffer(frames_per_batch: int, minibatch_size: int) -> TensorDictReplayBuffer:
-    """Each epoch visits every frame of the batch once, in random minibatches."""
-    return TensorDictReplayBuffer(
-        storage=LazyTensorStorage(frames_per_batch),
-        sampler=SamplerWithoutReplacement(drop_last=False),
-        batch_size=minibatch_size,
-    )
+class EpochMinibatches:
+    """Each epoch visits every frame of the batch once, in random minibatches (the last one
+    smaller where they do not divide the batch).
+
+    The draws of TorchRL's ``SamplerWithoutReplacement(drop_last=False)`` behind a
+    ``TensorDictReplayBuffer``, which this loop used before: a ``randperm`` of the frames
+    from torch's global RNG at the first sample, the next one as soon as an epoch is used up
+    (``epochs + 1`` per update, the last unused), so the same minibatches; each one is a
+    single index of the loaded frames instead of the buffer's storage round trip.
+    """
+
+    def __init__(self, minibatch_size: int) -> None:
+        self.minibatch_size = minibatch_size
+        self._frames: TensorDictBase | None = None
+        self._order: torch.Tensor | None = None
+        self._at = 0
+
+    def load(self, frames: TensorDictBase) -> None:
+        """Sample from ``frames`` (1-d) from now on, starting a fresh epoch."""
+        self._frames, self._order, self._at = frames, None, 0
+
+    def sample(self) -> TensorDictBase:
+        if self._frames is None:
+            raise RuntimeError("EpochMinibatches.sample() before load()")
+        count = self._frames.shape[0]
+        if self._order is None:
+            self._order = torch.randperm(count)
+        rows = self._order[self._at : self._at + self.minibatch_size]
+        self._at += self.minibatch_size
+        if self._at >= count:
+            self._order, self._at = torch.randperm(count), 0
+        return self._frames[rows.to(self._frames.device)]
 
 
 def loss_total(losses: TensorDictBase) -> torch.Tensor:
@@ -102,12 +130,11 @@ def ppo_update(
     batch: TensorDictBase,
     loss_module: LossModule,
     optimizer: torch.optim.Optimizer,
-    buffer: TensorDictReplayBuffer,
+    buffer: EpochMinibatches,
     cfg: PPOConfig,
 ) -> dict[str, float]:
     """``cfg.epochs`` passes of minibatch SGD on one collected batch; returns mean metrics."""
-    buffer.empty()
-    buffer.extend(batch.reshape(-1).exclude(*COLLECTION_ONLY_KEYS))
+    buffer.load(batch.reshape(-1).exclude(*COLLECTION_ONLY_KEYS))
     sums: dict[str, float] = defaultdict(float)
     count = 0
     # Each parameter group is clipped on its own (ITER clips teacher and student apart).

@@ -26,7 +26,7 @@ from infodist.loop.evaluation import evaluate_greedy, evaluate_greedy_batched
 from infodist.loop.hooks import TRAIN_MASK_KEY, RunProgress, TrainContext
 from infodist.loop.metrics import ExperimentLogger
 from infodist.loop.policy import GreedyPolicy
-from infodist.loop.ppo import make_minibatch_buffer, ppo_update
+from infodist.loop.ppo import EpochMinibatches, ppo_update
 from infodist.loop.run_io import (
     Sitting,
     batch_metrics,
@@ -145,7 +145,7 @@ class Trainer:
         cfg, frames, updates = self.cfg, self.progress.frames, self.progress.updates
         sitting = Sitting(
             logger=ExperimentLogger(cfg, self.run_dir, updates if self.resumed else None),
-            buffer=make_minibatch_buffer(cfg.num_envs * cfg.num_steps, self.ppo.minibatch_size),
+            buffer=EpochMinibatches(self.ppo.minibatch_size),
             raw_fps=raw_fps if raw_fps is not None else raw_env_rate(cfg),
             start_frames=frames,
             wall_start=time.perf_counter(),

@@ -17,8 +17,9 @@ from typing import Any
 
 #: How a run is shown, logged, stored, threaded or collected, never which numbers it makes
 #: (collection paths give the same batches up to float rounding in the last bit of
-#: log-probs for odd shard sizes, and thread counts only reorder float sums:
-#: tests/test_rollout.py, tests/test_run_keys.py).
+#: log-probs for odd shard sizes, thread counts only reorder float sums, and the compiled
+#: engine makes the eager engine's transitions: tests/test_rollout.py, tests/test_run_keys.py,
+#: tests/test_batched_env.py).
 RESULT_NEUTRAL_KEYS = (
     "logger",
     "progress",
@@ -28,6 +29,7 @@ RESULT_NEUTRAL_KEYS = (
     "torch_threads",
     "num_workers",
     "layout_workers",
+    "compile_env",
     "pipeline",
     "fast_rollout",
     "raw_fps_frames",

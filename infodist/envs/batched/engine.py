@@ -49,6 +49,7 @@ class BatchedEngine:
         num_envs: int,
         device: torch.device | str = "cpu",
         view: int = VIEW_SIZE,
+        compile: bool = False,
     ) -> None:
         self.layouts = layouts
         self.num_envs = n = num_envs
@@ -80,6 +81,11 @@ class BatchedEngine:
         self.pickup = c.type_table(c.PICKUP_TYPES, device)
         self.empty = torch.tensor(c.EMPTY_CODE, dtype=torch.uint8, device=device)
         self.nothing = torch.zeros(3, dtype=torch.uint8, device=device)
+        # compile: the transition and observation (every op but the resets, whose layouts
+        # come from numpy) as one torch.compile'd graph: at 16 envs its ~70 small ops cost
+        # more in dispatch than in arithmetic (docs/benchmarks.md)
+        self.compiled = compile
+        self._advance = torch.compile(self.advance, dynamic=False) if compile else self.advance
 
     # -- state ------------------------------------------------------------------------------
     def load(self, envs: torch.Tensor, layouts: Layouts) -> None:
@@ -150,6 +156,15 @@ class BatchedEngine:
         terminal ones; :meth:`observe` gives the fresh ones). ``reset_done=False`` leaves
         them in their terminal state (an evaluation that plays one episode per env)."""
         a = torch.as_tensor(actions, device=self.device).long()
+        result = self._advance(a, full)
+        if reset_done:
+            self.reset(result.reset.nonzero().view(-1))
+        return result
+
+    def advance(self, a: torch.Tensor, full: bool = False) -> StepResult:
+        """:meth:`step` without the resets: every env's transition under int64 actions
+        ``a`` and the observations of the states it leads to (``reset`` says which envs are
+        done)."""
         self.step_count += 1
         front = self.agent_cell + self.steps[self.agent_dir]
         at = self.row_base + front
@@ -201,6 +216,4 @@ class BatchedEngine:
         full_image = self.observe_full() if full else None
         done = terminated | truncated
         agent_cell = self.agent_cell.clone()  # load() writes the reset envs in place
-        if reset_done:
-            self.reset(done.nonzero().view(-1))
         return StepResult(observation, full_image, reward, terminated, truncated, done, agent_cell)

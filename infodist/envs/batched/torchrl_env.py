@@ -43,7 +43,10 @@ class BatchedMiniGridEnv(EnvBase):
     (:class:`~infodist.envs.batched.layouts.LayoutStream`); the layouts are the same.
     ``layouts`` passes the stream in (a population's ``PartitionedStream``: one per run).
     ``offpath_visits`` counts visits to one off-path cell per episode (module docstring); the
-    cells are drawn from a generator seeded with ``seed``.
+    cells are drawn from a generator seeded with ``seed``. ``compile_step`` runs the
+    engine's transition as one ``torch.compile``'d graph, under both APIs (the same
+    transitions, a first step that compiles). TorchRL's own ``compile=`` kwarg compiles
+    ``step_and_maybe_reset`` around it (the TensorDict path only).
     """
 
     _batch_locked = True
@@ -59,6 +62,7 @@ class BatchedMiniGridEnv(EnvBase):
         layout_workers: int = 0,
         layouts: LayoutStream | PartitionedStream | None = None,
         offpath_visits: bool = False,
+        compile_step: bool = False,
     ) -> None:
         super().__init__(batch_size=torch.Size([num_envs]), device=torch.device(device))
         self.env_name = env_name
@@ -71,7 +75,7 @@ class BatchedMiniGridEnv(EnvBase):
             layouts = LayoutStream(env_name, seed, workers=layout_workers, offpath=offpath_visits)
         elif offpath_visits and not layouts.offpath:
             raise ValueError("offpath_visits needs a layout stream made with offpath=True")
-        self.engine = BatchedEngine(layouts, num_envs, self.device)
+        self.engine = BatchedEngine(layouts, num_envs, self.device, compile=compile_step)
         d = self.device
         self._return = torch.zeros(n, dtype=torch.float32, device=d)
         self._length = torch.zeros(n, dtype=torch.int64, device=d)
@@ -185,7 +189,7 @@ class BatchedMiniGridEnv(EnvBase):
             return dict(self._current)
         mask = torch.as_tensor(mask, device=self.device).reshape(self.num_envs).bool()
         stale = (mask & ~self._fresh).nonzero().view(-1)
-        self._fresh &= ~mask
+        self._fresh.logical_and_(~mask)
         if len(stale):
             self.engine.reset(stale)
             self._current = self._with_fresh_episodes(self._current, stale)
@@ -214,10 +218,12 @@ class BatchedMiniGridEnv(EnvBase):
         ``[N, 1]`` flags). Envs that are done are reset at once (module note)."""
         engine = self.engine
         result = engine.step(actions, full=self.full_obs or self.full_grid)
-        self._return += result.reward
-        self._length += 1
+        # in-place methods, not ``+=``: an augmented assignment re-sets the attribute through
+        # EnvBase.__setattr__, a few per cent of a step at 16 envs
+        self._return.add_(result.reward)
+        self._length.add_(1)
         if self.offpath_visits:
-            self._visits += result.agent_cell == self._visit_cell
+            self._visits.add_(result.agent_cell == self._visit_cell)
         success = result.terminated & (result.reward > 0)
         view = result.full if self.full_obs else result.observation
         out = {"observation": view, **self._stats(success)}
@@ -229,7 +235,7 @@ class BatchedMiniGridEnv(EnvBase):
         out["truncated"] = result.truncated[:, None]
         out["done"] = done[:, None]
         current = {key: out[key] for key in self.observation_keys}
-        self._fresh = done.clone()
+        self._fresh.copy_(done)
         if bool(done.any()):
             current = self._with_fresh_episodes(current, done.nonzero().view(-1))
         self._current = current
@@ -280,5 +286,6 @@ def make_batched_env(
 ) -> BatchedMiniGridEnv:
     """``num_envs`` envs of task ``name`` (config name or gym id) stepped at once on
     ``device``: a TorchRL env with batch size ``[num_envs]`` (:class:`BatchedMiniGridEnv`;
-    ``kwargs``: ``full_obs``, ``full_grid``, ``layout_workers``, ``offpath_visits``)."""
+    ``kwargs``: ``full_obs``, ``full_grid``, ``layout_workers``, ``offpath_visits``,
+    ``compile_step``)."""
     return BatchedMiniGridEnv(name, num_envs, seed=seed, device=device, **kwargs)
