@@ -6,6 +6,8 @@ needs); ``validate`` checks ranges, so a bad value fails before any work starts.
 
 from __future__ import annotations
 
+import os
+import shutil
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -172,6 +174,12 @@ def progress_mode(value: object) -> str:
 ENV_BACKENDS = ("gym", "batched")
 
 
+def cpp_compiler() -> str | None:
+    """The C++ compiler torch.compile's CPU backend would find, if any."""
+    names = [os.environ.get("CXX", ""), "g++", "c++", "clang++"]
+    return next((path for name in names if name and (path := shutil.which(name))), None)
+
+
 def check_device(value: str) -> None:
     """``value`` names a torch device this machine has, or a one-line ``ConfigError``."""
     import torch
@@ -229,6 +237,12 @@ def validate(cfg: DictConfig) -> None:
         raise ConfigError(
             "compile_env=true compiles the batched engine's step, and this run has "
             f"env.backend={backend}; use env.backend=batched or compile_env=false"
+        )
+    on_cpu = str(cfg.device).startswith("cpu")
+    if cfg.get("compile_env", False) and on_cpu and cpp_compiler() is None:
+        raise ConfigError(
+            "compile_env=true on the CPU needs a C++ compiler for torch.compile (none of "
+            "$CXX, g++, c++, clang++ is on PATH); install one or use compile_env=false"
         )
     workers = cfg.get("layout_workers", "auto")
     _require(

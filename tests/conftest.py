@@ -11,7 +11,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from infodist.config import compose
+from infodist.config import compose, cpp_compiler
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -25,6 +25,9 @@ ONE_ROOM = (
     "total_frames=12288",
     "eval.episodes=100",
 )
+#: For tests of ``compile_env=true`` on the CPU: torch.compile needs a C++ compiler.
+NEEDS_CPP = pytest.mark.skipif(cpp_compiler() is None, reason="no C++ compiler for torch.compile")
+
 #: Overrides that make any job tiny: a couple of PPO iterations, short evaluations.
 TINY = (
     "num_envs=4",

@@ -27,6 +27,7 @@ from infodist.envs.layout import exit_door_front
 from infodist.envs.oracle import shortest_actions
 from infodist.envs.registry import SPECS, resolve
 from infodist.envs.vector_env import MiniGridVecEnv
+from tests.conftest import NEEDS_CPP
 
 TASKS = tuple(SPECS)  # the 7 curriculum tasks and the 1-room sanity task
 #: Where the engine under test runs: scripts/gpu_check.sh sets INFODIST_TEST_DEVICE=cuda.
@@ -198,6 +199,7 @@ def test_10k_transitions_match_gym(name: str, policy: str) -> None:
     print(name, policy, counts)
 
 
+@NEEDS_CPP
 def test_the_compiled_engine_matches_gym() -> None:
     """``compile_env=true``: the torch.compile'd transition is the gym env's, step for step
     (keys, doors, resets; one compile, ~10 s)."""
@@ -207,6 +209,7 @@ def test_the_compiled_engine_matches_gym() -> None:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", TASKS)
+@NEEDS_CPP
 def test_the_compiled_engine_matches_gym_on_every_task(name: str) -> None:
     counts = run_lockstep(name, num_envs=50, steps=200, policy="mixed", seed=12, compile=True)
     assert counts["transitions"] == 10_000

@@ -18,7 +18,7 @@ from infodist.loop.population import not_poolable
 from infodist.loop.tensor_rollout import TensorRollout
 from infodist.loop.trainer import Trainer
 from infodist.stages.cache import stage_key
-from tests.conftest import ONE_ROOM
+from tests.conftest import NEEDS_CPP, ONE_ROOM
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 BATCHED = "env.backend=batched"
@@ -96,6 +96,7 @@ def test_layout_workers_auto_uses_a_spare_core_on_long_runs_only(monkeypatch):
     assert stage_key(compose([base, "layout_workers=2"])) == stage_key(compose([base]))
 
 
+@NEEDS_CPP
 def test_a_run_on_the_compiled_engine_is_the_eager_engines_run(make_cfg, tmp_path):
     """``compile_env=true`` changes no number: the same metrics as the eager engine's run."""
     for name, compiled in (("eager", False), ("compiled", True)):
@@ -106,6 +107,14 @@ def test_a_run_on_the_compiled_engine_is_the_eager_engines_run(make_cfg, tmp_pat
         collector.shutdown()
         trainer.train()
     assert rows(tmp_path / "compiled") == rows(tmp_path / "eager")
+
+
+def test_compile_env_without_a_cpp_compiler_is_refused_in_one_line(make_cfg, monkeypatch):
+    monkeypatch.setenv("CXX", "")
+    monkeypatch.setenv("PATH", "/nonexistent")
+    with pytest.raises(ConfigError, match="needs a C\\+\\+ compiler") as error:
+        Trainer(make_cfg(BATCHED, "compile_env=true"))
+    assert "\n" not in str(error.value)
 
 
 def test_a_batched_run_resumes(make_cfg, tmp_path):

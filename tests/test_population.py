@@ -21,7 +21,7 @@ from infodist.loop.models import ConvEncoder, mlp_head
 from infodist.loop.population import PopulationTrainer
 from infodist.loop.stacked import StackedEncoder, StackedMLP, clip_grad_norm_per_run
 from infodist.loop.trainer import Trainer
-from tests.conftest import ROOT, TINY, run_module
+from tests.conftest import NEEDS_CPP, ROOT, TINY, run_module
 
 #: Three PPO iterations of 4 x 32 frames on the 1-room task, evaluated after each; the
 #: transfer stage's per-run advantage standardisation on.
@@ -97,6 +97,7 @@ def test_on_the_batched_engine_population_runs_are_their_solo_runs(tmp_path):
     )
 
 
+@NEEDS_CPP
 def test_a_population_on_the_compiled_engine_is_the_eager_population(tmp_path):
     """``compile_env=true`` reaches the population's one engine and changes no number."""
     batched = ("env.backend=batched",)
