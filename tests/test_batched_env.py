@@ -207,9 +207,34 @@ def test_the_compiled_engine_matches_gym() -> None:
     assert counts["episodes"] >= 8 and counts["successes"] >= 1
 
 
+@NEEDS_CPP
+def test_compiled_engines_share_one_graph_and_each_steps_its_own_state() -> None:
+    """Engines in one process reuse the compiled graph (no recompile per instance); each
+    still steps its own envs: two of them, interleaved, equal their eager twins."""
+    pairs = [
+        [
+            make_batched_env("multiroom_key", 8, seed=s, full_grid=True, compile_step=c)
+            for c in (False, True)
+        ]
+        for s in (1, 2)
+    ]
+    for pair in pairs:
+        for env in pair:
+            env.reset_tensors()
+    g = torch.Generator().manual_seed(0)
+    for _ in range(150):
+        for eager, compiled in pairs:
+            actions = torch.randint(0, 7, (8,), generator=g)
+            a, b = eager.step_tensors(actions), compiled.step_tensors(actions)
+            for key in a:
+                assert torch.equal(a[key], b[key]), key
+            eager.reset_tensors(a["done"][:, 0])
+            compiled.reset_tensors(b["done"][:, 0])
+
+
+@NEEDS_CPP
 @pytest.mark.slow
 @pytest.mark.parametrize("name", TASKS)
-@NEEDS_CPP
 def test_the_compiled_engine_matches_gym_on_every_task(name: str) -> None:
     counts = run_lockstep(name, num_envs=50, steps=200, policy="mixed", seed=12, compile=True)
     assert counts["transitions"] == 10_000
