@@ -233,13 +233,13 @@ def validate(cfg: DictConfig) -> None:
             f"num_workers={cfg.num_workers}, pipeline={cfg.pipeline} apply to env.backend=gym: "
             "the batched engine steps every env in the training process"
         )
-    if cfg.get("compile_env", False) and backend != "batched":
+    compile_env = bool(cfg.get("compile_env", False))
+    if compile_env and backend != "batched":
         raise ConfigError(
             "compile_env=true compiles the batched engine's step, and this run has "
             f"env.backend={backend}; use env.backend=batched or compile_env=false"
         )
-    on_cpu = str(cfg.device).startswith("cpu")
-    if cfg.get("compile_env", False) and on_cpu and cpp_compiler() is None:
+    if compile_env and str(cfg.device).startswith("cpu") and cpp_compiler() is None:
         raise ConfigError(
             "compile_env=true on the CPU needs a C++ compiler for torch.compile (none of "
             "$CXX, g++, c++, clang++ is on PATH); install one or use compile_env=false"

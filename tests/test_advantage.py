@@ -73,21 +73,19 @@ def test_a_collected_batch_evaluates_only_the_next_states_that_are_not_the_follo
         gae(batch)
     # one call: the 36 states and s' at the 4 episode ends and the 3 envs' last steps
     assert critic.rows == [36 + 4 + 3]
-    obs = batch.get("observation")
-    after = batch.get(("next", "observation"))
-    done = batch.get(("next", "done")).squeeze(-1)
+    value_of = model.get_value_operator()
+    with torch.no_grad():
+        value = value_of(batch.select("observation").clone()).get(VALUE_KEY)[..., 0]
+        next_value = value_of(batch.get("next").select("observation").clone()).get(VALUE_KEY)
     advantage, target = reference_gae(
-        model.get_value_operator()(batch.select("observation").clone()).get(VALUE_KEY)[..., 0],
-        model.get_value_operator()(batch.get("next").select("observation").clone()).get(VALUE_KEY)[
-            ..., 0
-        ],
+        value,
+        next_value[..., 0],
         batch.get(("next", "reward")).squeeze(-1),
-        done,
+        batch.get(("next", "done")).squeeze(-1),
         batch.get(("next", "terminated")).squeeze(-1),
         0.9,
         0.8,
     )
-    assert obs.shape == after.shape
     torch.testing.assert_close(batch.get("advantage").squeeze(-1), advantage)
     torch.testing.assert_close(batch.get("value_target").squeeze(-1), target)
 

@@ -163,23 +163,29 @@ def test_epoch_minibatches_are_torchrls_sampler_without_replacement_draw_for_dra
         batch_size=size,
     )
     ours = EpochMinibatches(size)
-    drawn = {}
-    for name in ("torchrl", "ours"):
+
+    def torchrl_update():
+        buffer.empty()
+        buffer.extend(batch)
+        return buffer.sample
+
+    def our_update():
+        ours.load(batch)
+        return ours.sample
+
+    def draws(start_update):
+        """Two updates of ``epochs`` epochs each, and the RNG state after them."""
         torch.manual_seed(0)
         rows = []
         for _update in range(2):
-            if name == "torchrl":
-                buffer.empty()
-                buffer.extend(batch)
-            else:
-                ours.load(batch)
-            for _ in range(epochs * 4):
-                sample = buffer.sample() if name == "torchrl" else ours.sample()
-                rows.append(sample.get("frame").tolist())
-        drawn[name] = (rows, torch.rand(3))  # the RNG state after both updates
-    assert drawn["ours"][0] == drawn["torchrl"][0]
-    assert torch.equal(drawn["ours"][1], drawn["torchrl"][1])
-    rows = drawn["ours"][0]
+            sample = start_update()
+            rows += [sample().get("frame").tolist() for _ in range(epochs * 4)]
+        return rows, torch.rand(3)
+
+    rows, after = draws(our_update)
+    reference_rows, reference_after = draws(torchrl_update)
+    assert rows == reference_rows
+    assert torch.equal(after, reference_after)
     assert [len(r) for r in rows[:4]] == [32, 32, 32, 4]
     for epoch in range(2 * epochs):
         assert sorted(sum(rows[4 * epoch : 4 * epoch + 4], [])) == list(range(frames))
