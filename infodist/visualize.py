@@ -1,7 +1,7 @@
 """Watch a policy: a GIF of its episodes on fresh layouts.
 
 ``python -m infodist.visualize checkpoint=PATH [env=NAME] [episodes=4] [seed=0]
-[sample=false] [proximity=false] [fps=6] out=episodes.gif``; or, for a run set,
+[sample=false] [proximity=false] [fps=6] [backend=batched] out=episodes.gif``; or, for a run set,
 ``python -m infodist.visualize --best-of DIR [episodes=4] [out=DIR/report/gifs]``: one GIF per
 (method, target), ``<method>-<target>.gif``, of its best transferred seed (highest final
 success, then fewest frames to the threshold: ``infodist.runs.tables.best_transfer_runs``) on
@@ -9,9 +9,12 @@ the target, which ``python -m infodist.report DIR`` links when they are in its `
 
 Each frame is minigrid's own full-grid render (``render_mode="rgb_array"``, the agent's 7x7
 view highlighted as minigrid draws it) with the episode, step, action and reward written
-below it; an episode's last frame says success or failure. ``sample=true`` samples actions
-instead of taking the argmax. ``proximity=true`` (InfODist checkpoints) adds the learned
-proximity ``f`` of each state and the step's informative reward ``f(s') - f(s) - lam U(s')``.
+below it; an episode's last frame says success or failure. ``backend=batched`` (the default)
+plays the episodes on the batched engine and draws its state with minigrid's renderer
+(``infodist.envs.batched.render``), ``backend=gym`` on the gym env: the same frames, pixel for
+pixel (``tests/test_batched_render.py``). ``sample=true`` samples actions instead of taking
+the argmax. ``proximity=true`` (InfODist checkpoints) adds the learned proximity ``f`` of each
+state and the step's informative reward ``f(s') - f(s) - lam U(s')``.
 Layouts are the evaluation stream of ``seed`` (``infodist.loop.evaluation.episode_seeds``), so
 episode k is the layout ``python -m infodist.evaluate`` scores as its k-th.
 """
@@ -27,7 +30,9 @@ import torch
 from PIL import Image, ImageDraw
 
 from infodist.cli import Command, Option, UsageError, description_of, env_option
+from infodist.config import ENV_BACKENDS
 from infodist.envs import make_env
+from infodist.envs.batched.render import EngineEpisodes
 from infodist.loop.checkpoint import load_checkpoint
 from infodist.loop.evaluation import episode_seeds
 from infodist.loop.models import policy_networks
@@ -69,6 +74,13 @@ COMMAND = Command(
         Option("sample", bool, False, "sample actions instead of the argmax"),
         Option("proximity", bool, False, "overlay InfODist's learned f and informative reward"),
         Option("fps", int, 6, "frames per second", minimum=1),
+        Option(
+            "backend",
+            str,
+            "batched",
+            "where the episodes play: the batched engine or the gym env (the same frames)",
+            choices=ENV_BACKENDS,
+        ),
     ],
 )
 ACTION_NAMES = ("left", "right", "forward", "pickup", "drop", "toggle", "done")
@@ -99,37 +111,65 @@ class ProximityOverlay:
         self.goal = learned.settings.goal_proximity
 
     @torch.no_grad()
-    def score(self, env, obs: np.ndarray) -> tuple[float, float]:
-        view = env.unwrapped.full_image() if self.full_grid else obs
+    def score(self, env: EpisodeEnv, obs: np.ndarray) -> tuple[float, float]:
+        view = env.full_image() if self.full_grid else obs
         pred = self.ensemble(torch.as_tensor(np.asarray(view)[None]))
         return float(self.ensemble.proximity_of(pred)[0]), float(
             self.ensemble.uncertainty_of(pred)[0]
         )
 
 
+class GymEpisodes:
+    """Episodes on ``seeds``' layouts (in order) on the gym env, the interface
+    ``EngineEpisodes`` offers on the batched engine."""
+
+    def __init__(self, name: str, seeds: list[int], full_obs: bool = False) -> None:
+        self.env = make_env(name, full_obs=full_obs, render_mode="rgb_array")
+        self.seeds = iter(seeds)
+        self.max_steps = self.env.unwrapped.max_steps
+
+    def reset(self) -> np.ndarray:
+        return self.env.reset(seed=next(self.seeds))[0]
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool]:
+        obs, reward, terminated, truncated, _ = self.env.step(action)
+        return obs, float(reward), terminated, truncated
+
+    def full_image(self) -> np.ndarray:
+        return self.env.unwrapped.full_image()
+
+    def render(self) -> np.ndarray:
+        return self.env.render()
+
+    def close(self) -> None:
+        self.env.close()
+
+
+EpisodeEnv = GymEpisodes | EngineEpisodes
+
+
 def episode_frames(
-    env,
+    env: EpisodeEnv,
     model,
-    layout: int,
     episode: int,
     sample: bool,
     generator: torch.Generator,
     overlay: ProximityOverlay | None,
 ) -> list[Image.Image]:
     encoder, actor = policy_networks(model)
-    obs, _ = env.reset(seed=layout)
+    obs = env.reset()
     f, _ = overlay.score(env, obs) if overlay else (0.0, 0.0)
     frames = [captioned(env.render(), [f"episode {episode}  step 0", ""], (230, 230, 230))]
     total = 0.0
-    for step in range(1, env.unwrapped.max_steps + 1):
+    for step in range(1, env.max_steps + 1):
         with torch.no_grad():
             logits = actor(encoder(torch.as_tensor(np.asarray(obs)[None])))[0]
         if sample:
             action = int(torch.multinomial(logits.softmax(-1), 1, generator=generator))
         else:
             action = int(logits.argmax())
-        obs, reward, terminated, truncated, _ = env.step(action)
-        total += float(reward)
+        obs, reward, terminated, truncated = env.step(action)
+        total += reward
         line = f"episode {episode}  step {step}  {ACTION_NAMES[action]}  reward {reward:.2f}"
         detail = ""
         if overlay:
@@ -150,30 +190,45 @@ def episode_frames(
     return frames
 
 
-def write_gif(
+def gif_frames(
     checkpoint: str,
-    out: Path,
     env_name: str | None = None,
     episodes: int = 4,
     seed: int = 0,
     sample: bool = False,
     proximity: bool = False,
     fps: int = 6,
-) -> Path:
+    backend: str = "batched",
+) -> list[Image.Image]:
+    """The frames of :func:`write_gif`'s GIF."""
+    if backend not in ENV_BACKENDS:
+        raise UsageError(f"backend must be one of {', '.join(ENV_BACKENDS)}, got {backend!r}")
     state = load_checkpoint(checkpoint)
     cfg = state["config"]
     env_name = env_name or cfg["env"]["name"]
     model = model_from_checkpoint(state)
     overlay = ProximityOverlay(state, checkpoint) if proximity else None
-    env = make_env(env_name, full_obs=cfg["env"]["full_obs"], render_mode="rgb_array")
+    seeds = episode_seeds(seed, episodes)
+    play = EngineEpisodes if backend == "batched" else GymEpisodes
+    env = play(env_name, seeds, full_obs=cfg["env"]["full_obs"])
     generator = torch.Generator().manual_seed(seed)
     frames: list[Image.Image] = []
     try:
-        for k, layout in enumerate(episode_seeds(seed, episodes)):
-            frames += episode_frames(env, model, layout, k, sample, generator, overlay)
+        for k in range(episodes):
+            frames += episode_frames(env, model, k, sample, generator, overlay)
             frames += [frames[-1]] * max(1, fps // 2)  # hold the outcome for half a second
     finally:
         env.close()
+    return frames
+
+
+def write_gif(
+    checkpoint: str, out: Path, env_name: str | None = None, episodes: int = 4, **options: Any
+) -> Path:
+    """A GIF of ``episodes`` episodes of the checkpoint's policy (``options``: those of
+    :func:`gif_frames`)."""
+    frames = gif_frames(checkpoint, env_name, episodes, **options)
+    fps = options.get("fps", 6)
     out.parent.mkdir(parents=True, exist_ok=True)
     frames[0].save(out, save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0)
     return out
@@ -199,7 +254,7 @@ def best_of_gifs(root: Path, out: Path, episodes: int, **options: Any) -> list[P
 
 def main(argv: list[str] | None = None) -> int:
     def body(args: dict[str, Any]) -> str:
-        options = {k: args[k] for k in ("seed", "sample", "proximity", "fps")}
+        options = {k: args[k] for k in ("seed", "sample", "proximity", "fps", "backend")}
         if "best_of" in args:
             if "checkpoint" in args or "env" in args:
                 raise UsageError("best_of=DIR picks its checkpoints and envs: drop checkpoint/env")
