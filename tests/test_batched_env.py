@@ -22,7 +22,7 @@ from torchrl.envs.utils import check_env_specs
 
 from infodist.envs import make_batched_env
 from infodist.envs.batched import BatchedEngine, LayoutStream, layout_seed
-from infodist.envs.batched.layouts import encode_layout
+from infodist.envs.batched.layouts import encode_layout, layout_env
 from infodist.envs.layout import exit_door_front
 from infodist.envs.oracle import shortest_actions
 from infodist.envs.registry import SPECS, resolve
@@ -80,6 +80,19 @@ def test_layouts_are_the_gym_envs(name: str) -> None:
 @pytest.mark.parametrize("name", TASKS)
 def test_layouts_are_the_gym_envs_10k_seeds(name: str) -> None:
     check_layouts(name, seed=7, count=10_000, num_envs=500)
+
+
+def test_layouts_are_drawn_without_an_observation() -> None:
+    """The layout env's reset computes no view (a fifth of a layout's cost); the layouts
+    are the observing env's (``check_layouts`` compares them with minigrid's encoding)."""
+    env = layout_env("multiroom_key")
+    obs, _ = env.reset(seed=3)
+    assert obs["image"] is None and env.unwrapped._codes is None
+    observing = reference_env("multiroom_key")
+    observing.reset(seed=3)
+    grid, contents, agent = encode_layout(env)
+    assert np.array_equal(grid, observing.unwrapped.grid.encode())
+    assert agent.tolist() == [*observing.unwrapped.agent_pos, observing.unwrapped.agent_dir]
 
 
 def test_layout_stream_is_deterministic_and_chunk_free() -> None:

@@ -30,6 +30,11 @@ MAX_LAYOUT_TRIES = 1000
 class MultiRoomTask(MultiRoomEnv):
     """``rooms`` chained rooms on a 13x13 grid, horizon ``20 * rooms``, always solvable."""
 
+    #: False for an env that only draws layouts (``infodist.envs.batched.layouts``): reset's
+    #: observation is never read there, so ``gen_obs`` skips the encoding and the view (a
+    #: fifth of a layout's cost) and returns no image.
+    observe: bool = True
+
     def __init__(self, rooms: int = 2, fast_obs: bool = True, **kwargs: Any) -> None:
         self.fast_obs = fast_obs
         self._codes: GridCodes | None = None
@@ -66,6 +71,8 @@ class MultiRoomTask(MultiRoomEnv):
         return super().step(action)
 
     def gen_obs(self) -> dict[str, Any]:
+        if not self.observe:
+            return {"image": None, "direction": self.agent_dir, "mission": self.mission}
         if not self.fast_obs:
             return super().gen_obs()
         if self._codes is None:

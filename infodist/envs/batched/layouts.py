@@ -29,6 +29,7 @@ import gymnasium as gym
 import numpy as np
 
 from infodist.envs.batched.codes import NONE
+from infodist.envs.fast_obs import encode_grid
 from infodist.envs.oracle import off_path_cells
 from infodist.envs.registry import resolve
 
@@ -78,10 +79,10 @@ class Layouts:
 def encode_layout(env: gym.Env) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The current state of a (reset, not yet stepped) gym env as ``(grid, contents, agent)``."""
     u = env.unwrapped
-    # reset's observation already encoded the grid (the project envs' kept ``GridCodes``, a
-    # fifth of a layout's cost): copy it rather than encode the grid a second time
+    # where reset's observation encoded the grid (the project envs' kept ``GridCodes``), copy
+    # it rather than encode the grid a second time
     codes = getattr(u, "_codes", None)
-    grid = codes.inner.copy() if codes is not None else u.grid.encode()
+    grid = codes.inner.copy() if codes is not None else encode_grid(u.grid)
     contents = np.zeros_like(grid)
     for cell, obj in enumerate(u.grid.grid):
         if obj is not None and obj.type == "box" and obj.contains is not None:
@@ -93,9 +94,11 @@ def encode_layout(env: gym.Env) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def layout_env(name: str) -> gym.Env:
-    """The bare gym env layouts are drawn with (no observation wrapper; its observation is
-    never computed beyond the one minigrid's reset makes)."""
-    return gym.make(resolve(name).gym_id).unwrapped
+    """The bare gym env layouts are drawn with: no observation wrapper, and reset computes no
+    observation (``MultiRoomTask.observe``; the layout is encoded from the grid)."""
+    env = gym.make(resolve(name).gym_id).unwrapped
+    env.observe = False
+    return env
 
 
 def encode_off_path(env: gym.Env) -> np.ndarray:
