@@ -4,7 +4,8 @@
 
 Trains K default runs (seeds 0..K-1) for FRAMES frames each as one population
 (``infodist.loop.population``) with wall-clock timers around its collection, update and
-sync, the vector envs' step and reset, the stacked encoder and the loss forward; prints
+sync, the vector envs' step and reset (and, on the batched engine, the layout generation
+inside them), the stacked encoder and the loss forward; prints
 milliseconds per population iteration (K x 2,048 frames).
 """
 
@@ -19,6 +20,7 @@ from typing import Any
 from time_sections import timed  # scripts/ is on the path when run as a script
 
 from infodist.config import compose
+from infodist.envs.batched import layouts
 from infodist.envs.batched.torchrl_env import BatchedMiniGridEnv
 from infodist.envs.vector_env import MiniGridVecEnv
 from infodist.loop.population import PopulationTrainer
@@ -54,6 +56,8 @@ def main(size: int, frames: int, env: str, extra: list[str]) -> None:
     timed_in_place(MiniGridVecEnv, "reset_arrays", totals, "env reset")
     timed_in_place(BatchedMiniGridEnv, "step_tensors", totals, "env step")
     timed_in_place(BatchedMiniGridEnv, "reset_tensors", totals, "env reset")
+    # inside the batched engine's step and reset: drawing the layouts of new episodes
+    timed_in_place(layouts, "generate_chunk_with", totals, "layout generation (batched)")
     timed_in_place(population.encoder, "forward", totals, "encoder forward (policy, GAE, loss)")
     timed_in_place(population.loss_module, "forward", totals, "ClipPPOLoss forward")
     start = time.perf_counter()
