@@ -25,7 +25,9 @@ finished runs and resume killed ones from their checkpoints, the stage cache its
 rerunning continues. A sitting stops cleanly *between* steps: a step (with the sources it
 retrains) starts only if its estimate (``scripts/study2_cost.py``, scaled by how this
 sitting's steps compared with theirs) ends before ``STUDY2_HOURS``. Progress after every step:
-runs done / total and the CPU-hours the runs on this machine took. The report comes from this
+runs done / total and the CPU-hours the runs on this machine took. A sources step is priced
+with the first transfers that use it: sources a sitting cannot also use are retrained by the
+next one on a fresh machine, so it stops before them. The report comes from this
 checkout (``infodist.report``, reading only the export), after the last step.
 """
 
@@ -426,6 +428,20 @@ class Sitting:
     runs: Path = RUNS
     clock: Callable[[], float] = time.monotonic
 
+    def first_use(self, step: Step) -> list[Step]:
+        """For a sources step, its replicate's next pending step: source stages alone would be
+        trained again by the next sitting on a fresh machine (their cache is not committed,
+        ``sources_to_retrain``), so a sitting starts them only if the first transfers that
+        use them fit too. Empty for any other step."""
+        if step.kind != "sources":
+            return []
+        for later in self.plan[self.plan.index(step) + 1 :]:
+            if later.replicate != step.replicate:
+                break
+            if exported_runs(later, self.budgets, self.results) < len(later.runs):
+                return [later]
+        return []
+
     def finished(self, step: Step) -> int:
         """The step's runs done here or already in the export."""
         local = done_runs(step, self.runs)
@@ -445,7 +461,8 @@ class Sitting:
             retrain = sources_to_retrain(step, self.budgets, self.runs, self.results)
             todo = [retrain, step] if retrain else [step]
             scale = max(1.0, spent / estimated) if estimated else 1.0
-            guess = sum(self.estimate(s) for s in todo) * scale
+            priced = [*todo, *self.first_use(step)]
+            guess = sum(self.estimate(s) for s in priced) * scale
             elapsed = self.clock() - start
             if elapsed + guess > self.hours * 3600:
                 print(

@@ -263,6 +263,25 @@ def test_a_sitting_stops_between_steps_before_its_limit_and_the_next_one_continu
     assert launched == [0, 1, 2]
 
 
+@pytest.mark.parametrize(("hours", "expected"), [(1.5, []), (2.5, ["r0 sources", "r0 key"])])
+def test_a_sitting_starts_source_stages_only_if_their_first_transfers_fit(
+    tmp_path, hours, expected
+):
+    """Sources alone would be retrained by the next sitting on a fresh machine: with time for
+    one 1-h step the sitting stops before the sources; with time for two it runs both."""
+    clock, launched = FakeClock(), []
+
+    def launch(step: Step) -> int:
+        clock.now += 3600.0
+        finish(step, tmp_path / "runs")
+        launched.append(step.name.replace("transfers/multiroom_", ""))
+        return 0
+
+    plan = replicate_plan()
+    assert make_sitting(tmp_path, plan, launch, hours, clock=clock).run() is False
+    assert launched == expected
+
+
 def test_a_sitting_scales_its_estimates_by_how_long_its_steps_took(tmp_path):
     clock, launched = FakeClock(), []
 
