@@ -346,6 +346,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--population", type=int, default=8, help="runs per stacked population")
     parser.add_argument("--cores", type=int, default=os.cpu_count() or 1, help="sweep jobs")
     parser.add_argument("--out", type=Path, default=None, help="also write the table here")
+    parser.add_argument(
+        "--only",
+        default="",
+        help="comma-separated substrings: run only the rows whose name contains one of them",
+    )
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
@@ -433,6 +438,16 @@ def main(argv: list[str] | None = None) -> int:
                 **specs[SWEEP_BATCHED],
                 "extra": [*specs[SWEEP_BATCHED]["extra"], "compile_env=true"],
             }
+    if args.only:
+        wanted = [part for part in args.only.split(",") if part]
+        reference = "raw: random actions, 1 process"  # every table's ratios need it
+        specs = {
+            name: spec
+            for name, spec in specs.items()
+            if name == reference or any(w in name for w in wanted)
+        }
+        if len(specs) == 1:
+            parser.error(f"--only {args.only!r} matches no row")
     results = measure_all(specs, args.repeats)
 
     command = " ".join(argv if argv is not None else sys.argv[1:])
@@ -460,8 +475,7 @@ def main(argv: list[str] | None = None) -> int:
             f"| {name} | {row['fps']:,.0f} | {spread(row)} | {ratio_raw} | {ratio_peer} "
             f"| {row['peak_mb']:,.0f} |"
         )
-    methods = args.methods.split(",")
-    if "sparse" in methods and "infodist" in methods:
+    if DEFAULT_ROW in results and "ours: `method=infodist`" in results:
         share = results["ours: `method=infodist`"]["fps"] / results[DEFAULT_ROW]["fps"]
         lines += ["", f"`method=infodist` runs at {share:.2f} of `method=sparse`."]
     lines += [
@@ -513,7 +527,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"| {row['peak_mb']:,.0f} |"
             )
 
-    if not args.no_scaling:
+    if not args.no_scaling and any(name.startswith("scaling") for name in results):
         lines += [
             "",
             f"Scaling (`method=sparse env.backend=gym`, {args.num_steps} steps per env per batch;"
@@ -526,6 +540,8 @@ def main(argv: list[str] | None = None) -> int:
         ]
         for envs, workers, pipeline in SCALING:
             key = f"{envs}/{workers}/{pipeline}"
+            if f"scaling ours {key}" not in results:
+                continue
             r, o = results[f"scaling raw {key}"], results[f"scaling ours {key}"]
             lines.append(
                 f"| {envs} | {workers} | {'yes' if pipeline else 'no'} | {r['fps']:,.0f} | "
