@@ -6,8 +6,8 @@ Generates ``--count`` layouts of each task's stream (``generate_chunk_with``, wh
 ``LayoutStream`` does in its process) ``--repeats`` times, alternating the layout env's
 ``observe`` flag (True: reset also builds the observation, as before the layout-only reset;
 False: the default), and prints the median CPU milliseconds per layout of each. Interleaving
-the two keeps the ratio fair on a machine that is busy with something else; process time, not
-wall time, so a second process on the core slows neither side.
+the two keeps the ratio fair between them; process time, not wall time, leaves out the time
+the process waits for a core, but a busy machine still slows both (caches), so run it idle.
 """
 
 from __future__ import annotations

@@ -31,8 +31,8 @@ class MultiRoomTask(MultiRoomEnv):
     """``rooms`` chained rooms on a 13x13 grid, horizon ``20 * rooms``, always solvable."""
 
     #: False for an env that only draws layouts (``infodist.envs.batched.layouts``): reset's
-    #: observation is never read there, so ``gen_obs`` skips the encoding and the view (a
-    #: fifth of a layout's cost) and returns no image.
+    #: observation is never read there, so ``gen_obs`` skips the encoding and the view
+    #: (10-16% of a layout's CPU: ``scripts/bench_layouts.py``) and returns no image.
     observe: bool = True
 
     def __init__(self, rooms: int = 2, fast_obs: bool = True, **kwargs: Any) -> None:
