@@ -440,14 +440,11 @@ def main(argv: list[str] | None = None) -> int:
             }
     if args.only:
         wanted = [part for part in args.only.split(",") if part]
-        reference = "raw: random actions, 1 process"  # every table's ratios need it
-        specs = {
-            name: spec
-            for name, spec in specs.items()
-            if name == reference or any(w in name for w in wanted)
-        }
-        if len(specs) == 1:
+        matched = [name for name in specs if any(w in name for w in wanted)]
+        if not matched:
             parser.error(f"--only {args.only!r} matches no row")
+        reference = "raw: random actions, 1 process"  # every table's ratios need it
+        specs = {name: spec for name, spec in specs.items() if name == reference or name in matched}
     results = measure_all(specs, args.repeats)
 
     command = " ".join(argv if argv is not None else sys.argv[1:])
