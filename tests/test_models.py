@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from infodist.loop.models import ConvEncoder, mlp_head
+from infodist.loop.models import ConvEncoder, mlp_head, patches_2x2
 
 
 @pytest.mark.parametrize("shape", [(7, 7, 3), (13, 13, 3), (9, 9, 3)])
@@ -46,3 +46,18 @@ def test_encoder_gradients_match_conv2d_stack():
 def test_state_dict_keys_are_the_conv_layers():
     keys = set(ConvEncoder((7, 7, 3)).state_dict())
     assert keys == {f"net.{i}.{p}" for i in (0, 3, 5) for p in ("weight", "bias")}
+
+
+@pytest.mark.parametrize("size", [(2, 2), (3, 3), (2, 3)])
+def test_patches_are_the_four_shifted_maps_in_conv_weight_order(size):
+    """im2col of a 2x2 convolution: patch (i, j) holds, per channel, the map at (i, j),
+    (i, j+1), (i+1, j), (i+1, j+1), the order of a Conv2d weight's flattened [C, 2, 2];
+    the one-patch shortcut of a 2x2 map included."""
+    x = torch.randn(5, *size, 4)
+    patches = patches_2x2(x)
+    h, w = size
+    assert patches.shape == (5, h - 1, w - 1, 16)
+    for i in range(h - 1):
+        for j in range(w - 1):
+            expected = x[:, i : i + 2, j : j + 2].permute(0, 3, 1, 2).reshape(5, 16)
+            assert torch.equal(patches[:, i, j], expected)

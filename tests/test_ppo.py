@@ -8,7 +8,7 @@ from tensordict.nn import TensorDictModule
 from torchrl.objectives import ClipPPOLoss
 
 from infodist.loop.models import make_actor_critic
-from infodist.loop.ppo import PPOConfig, loss_total, make_gae, make_ppo_loss
+from infodist.loop.ppo import PPOConfig, loss_total, make_gae, make_ppo_loss, minibatch_frames
 from tests.conftest import collected_batch, critic_values, ppo_minibatch, reference_gae
 
 
@@ -189,3 +189,19 @@ def test_epoch_minibatches_are_torchrls_sampler_without_replacement_draw_for_dra
     assert [len(r) for r in rows[:4]] == [32, 32, 32, 4]
     for epoch in range(2 * epochs):
         assert sorted(sum(rows[4 * epoch : 4 * epoch + 4], [])) == list(range(frames))
+
+
+def test_minibatches_leave_out_next_unless_the_loss_reads_it():
+    """GAE has used the ``next`` entries before the update: minibatches do not carry them,
+    except for a loss that declares it reads them."""
+    batch = ppo_minibatch(8)
+    batch["next"] = TensorDict({"observation": batch["observation"].clone()}, [8])
+    batch["embedding"] = torch.zeros(8, 64)
+
+    class Loss(torch.nn.Module):
+        pass
+
+    loss = Loss()
+    assert set(minibatch_frames(batch, loss).keys()) == set(batch.keys()) - {"next", "embedding"}
+    loss.reads_next = True
+    assert "next" in minibatch_frames(batch, loss).keys()  # noqa: SIM118

@@ -40,7 +40,7 @@ from infodist.errors import ConfigError
 from infodist.loop.build import env_seed, make_optimizer
 from infodist.loop.checkpoint import rng_state, set_rng_state
 from infodist.loop.population_batched import BatchedPopulationRollout
-from infodist.loop.ppo import COLLECTION_ONLY_KEYS, PPOConfig, make_gae, make_ppo_loss
+from infodist.loop.ppo import PPOConfig, make_gae, make_ppo_loss, minibatch_frames
 from infodist.loop.rollout import FastRollout, sample_categorical, steps_envs_in_process
 from infodist.loop.run_io import batch_metrics, raw_env_rate
 from infodist.loop.stacked import clip_grad_norm_per_run, network_leaves, stack_actor_critic
@@ -281,7 +281,7 @@ class PopulationTrainer:
         with torch.no_grad():
             self.gae(stacked)
         k_runs = len(batches)
-        flat = stacked.reshape(k_runs, -1).exclude(*COLLECTION_ONLY_KEYS)
+        flat = minibatch_frames(stacked.reshape(k_runs, -1), self.loss_module)
         orders = self._minibatch_orders(flat.shape[1])
         runs = torch.arange(k_runs, device=flat.device)[:, None]
         size = self.ppo.minibatch_size

@@ -12,10 +12,22 @@ from torchrl.modules import ActorValueOperator
 from torchrl.objectives import ClipPPOLoss, LossModule
 
 from infodist.loop.advantage import CollectedBatchGAE
-from infodist.loop.models import EMBED_KEY, FEATURES_KEY, LOGITS_KEY
+from infodist.loop.models import EMBED_KEY, FEATURES_KEY, LOGITS_KEY, VALUE_KEY
+from infodist.loop.tensor_loss import TensorClipPPOLoss, actor_critic_networks
 
 #: Network outputs stored at collection time; the loss recomputes them with gradients.
 COLLECTION_ONLY_KEYS = (EMBED_KEY, LOGITS_KEY, FEATURES_KEY)
+
+
+def minibatch_frames(frames: TensorDictBase, loss_module: LossModule) -> TensorDictBase:
+    """The entries the update's minibatches carry: the collected frames without the
+    collection-only network outputs and without the ``next`` entries, which GAE has used
+    by then (a 256-frame minibatch indexes 12 entries instead of 21: ~0.17 ms less each).
+    A loss that reads ``next`` in its minibatches (a TD objective, or ClipPPOLoss left to
+    compute its own advantage) declares ``reads_next = True`` and keeps them."""
+    if getattr(loss_module, "reads_next", False):
+        return frames.exclude(*COLLECTION_ONLY_KEYS)
+    return frames.exclude(*COLLECTION_ONLY_KEYS, "next")
 
 
 @dataclass
@@ -50,8 +62,13 @@ def make_ppo_loss(model: ActorValueOperator, ppo: PPOConfig, **options: Any) -> 
     (functional) swaps a copy of the parameters into the modules around every call, which
     costs per minibatch and buys nothing here (no target networks); the same parameters,
     losses and gradients (``tests/test_ppo.py``).
+
+    ``TensorClipPPOLoss``: ClipPPOLoss whose forward calls the four networks on tensors,
+    bit for bit ClipPPOLoss's outputs and gradients without its TensorDict plumbing
+    (``infodist.loop.tensor_loss``).
     """
-    loss = ClipPPOLoss(
+    loss = TensorClipPPOLoss(
+        networks=actor_critic_networks(model, VALUE_KEY),
         actor_network=model.get_policy_operator(),
         critic_network=model.get_value_head(),
         clip_epsilon=ppo.clip_epsilon,
@@ -134,7 +151,7 @@ def ppo_update(
     cfg: PPOConfig,
 ) -> dict[str, float]:
     """``cfg.epochs`` passes of minibatch SGD on one collected batch; returns mean metrics."""
-    buffer.load(batch.reshape(-1).exclude(*COLLECTION_ONLY_KEYS))
+    buffer.load(minibatch_frames(batch.reshape(-1), loss_module))
     sums: dict[str, float] = defaultdict(float)
     count = 0
     # Each parameter group is clipped on its own (ITER clips teacher and student apart).
