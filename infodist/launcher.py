@@ -20,7 +20,8 @@ import sys
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
-from multiprocessing import get_context
+from multiprocessing import forkserver, get_all_start_methods, get_context
+from multiprocessing.context import BaseContext
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +46,27 @@ log = logging.getLogger(__name__)
 
 #: Keys in which the runs of one population may differ.
 PER_RUN_KEYS = ("seed", "run_dir", "init_from")
+
+
+#: What a sweep worker imports before it can build a trainer (the fork server's preload).
+WORKER_MODULES = ("infodist.loop.population", "infodist.loop.trainer", "infodist.train")
+
+
+def worker_context() -> BaseContext:
+    """The sweep workers' start method: a fork server where the platform has one.
+
+    The server starts before the jobs are planned and imports ``WORKER_MODULES`` once, while
+    the launcher plans; every worker then forks from it with torch, TorchRL and the project
+    imported, where a spawned worker re-imports them (~4-5 s each on this project's 2-core
+    machine, docs/benchmarks.md). The server is a fresh process that only imported modules,
+    so a worker inherits no thread, RNG or logging state of the launcher's, as with spawn.
+    Spawn where there is no fork server (Windows)."""
+    if "forkserver" not in get_all_start_methods():
+        return get_context("spawn")
+    context = get_context("forkserver")
+    context.set_forkserver_preload(list(WORKER_MODULES))
+    forkserver.ensure_running()
+    return context
 
 
 def plan_task(cfg: DictConfig) -> Any:
@@ -161,6 +183,7 @@ class PopulationLauncher(Launcher):
         assert self.config is not None and self.hydra_context is not None
         setup_globals()
         configure_log(self.config.hydra.hydra_logging, self.config.hydra.verbose)
+        context = worker_context()  # first: its imports overlap the planning below
         Path(str(self.config.hydra.sweep.dir)).mkdir(parents=True, exist_ok=True)
         returns, planned = [], []
         for i, overrides in enumerate(job_overrides):
@@ -197,7 +220,7 @@ class PopulationLauncher(Launcher):
                 summary = json.loads((Path(run.cfg.run_dir) / SUMMARY_NAME).read_text())
                 returns[run.index].return_value = summary.get("final_success")
                 print(summary_line(summary), flush=True)
-        with ProcessPoolExecutor(self.n_jobs, mp_context=get_context("spawn")) as pool:
+        with ProcessPoolExecutor(self.n_jobs, mp_context=context) as pool:
             futures = {
                 pool.submit(
                     train_group, [r.cfg for r in group], [r.summary_extra for r in group]

@@ -5,6 +5,8 @@ run, and a sweep through ``hydra/launcher=population`` gives what ``basic`` give
 from __future__ import annotations
 
 import json
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_all_start_methods
 
 import numpy as np
 import pandas as pd
@@ -14,7 +16,7 @@ from torch import nn
 
 from infodist.config import compose
 from infodist.errors import ConfigError
-from infodist.launcher import Planned, group_runs, not_poolable
+from infodist.launcher import WORKER_MODULES, Planned, group_runs, not_poolable, worker_context
 from infodist.loop import population
 from infodist.loop.checkpoint import load_checkpoint
 from infodist.loop.models import ConvEncoder, mlp_head
@@ -290,3 +292,14 @@ def test_population_launcher_sweep_equals_the_basic_launchers(tmp_path):
 
 def test_population_module_documents_what_it_does_not_log():
     assert "clip fraction" in population.__doc__
+
+
+@pytest.mark.skipif("forkserver" not in get_all_start_methods(), reason="no fork server here")
+def test_sweep_workers_fork_with_the_training_modules_imported():
+    """A sweep worker forks from the fork server with torch and the trainer imported (no
+    per-worker import); the probe is a builtin, so unpickling it imports nothing."""
+    context = worker_context()
+    assert context.get_start_method() == "forkserver"
+    probe = f"all(m in __import__('sys').modules for m in {WORKER_MODULES!r} + ('torch',))"
+    with ProcessPoolExecutor(1, mp_context=context) as pool:
+        assert pool.submit(eval, probe).result()
