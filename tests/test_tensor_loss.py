@@ -67,13 +67,18 @@ def test_tensor_forward_is_clip_ppo_loss_bit_for_bit(settings):
     assert_same_as_clip_ppo(loss, spread_minibatch())
 
 
-def test_a_stacked_population_loss_is_clip_ppo_loss_bit_for_bit():
-    """The population's ``[K, B]`` minibatch with ``reduction="none"``."""
+@pytest.mark.parametrize("normalize", [False, True], ids=["raw-advantage", "per-run-normalized"])
+def test_a_stacked_population_loss_is_clip_ppo_loss_bit_for_bit(normalize):
+    """The population's ``[K, B]`` minibatch with ``reduction="none"`` (and the transfer
+    stage's advantage standardisation within each run)."""
     torch.manual_seed(0)
     models = [make_actor_critic((7, 7, 3), 7) for _ in range(3)]
     population = stack_actor_critic(models, (7, 7, 3), 7)
     loss = make_ppo_loss(
-        population, PPOConfig(), reduction="none", normalize_advantage_exclude_dims=(0,)
+        population,
+        PPOConfig(normalize_advantage=normalize),
+        reduction="none",
+        normalize_advantage_exclude_dims=(0,),
     )
     batch = torch.stack([spread_minibatch(40, seed) for seed in range(3)])
     assert_same_as_clip_ppo(loss, batch)
