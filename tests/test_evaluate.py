@@ -37,6 +37,28 @@ def test_greedy_policy_takes_the_argmax_of_the_logits():
     assert len(set(actions.tolist())) > 1, "the probe needs a policy that is not constant"
 
 
+def test_greedy_actions_are_the_policy_operators_deterministic_actions():
+    """The plain-network path gives the actions the TensorDict policy gives under
+    ``ExplorationType.DETERMINISTIC`` (its Categorical's mode), near-ties included."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    torch.manual_seed(0)
+    model = make_actor_critic((7, 7, 3), 7)
+    with torch.no_grad():  # near-equal logits: rounded probabilities tie, the mode decides
+        last = model.get_policy_operator().module[1].module[-1]
+        last.weight.mul_(1e-5)
+        last.bias.zero_()
+    obs = torch.randint(0, 11, (512, 7, 7, 3), dtype=torch.uint8)
+    with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+        out = model.get_policy_operator()(TensorDict({OBS_KEY: obs}, [512]))
+    expected = out.get("action")
+    assert (out.get("logits").argmax(-1) != expected).any(), "the probe needs ties"
+    policy = GreedyPolicy(model)
+    assert policy._networks is not None
+    assert torch.equal(policy.act_tensor(obs), expected)
+    np.testing.assert_array_equal(policy.act(obs.numpy()), expected.numpy())
+
+
 @pytest.mark.parametrize("num_envs", [1, 3, 7])
 def test_results_do_not_depend_on_the_number_of_envs(num_envs):
     reference = evaluate_greedy(observation_policy, "multiroom_n1", 12, seed=5, num_envs=12)

@@ -10,10 +10,10 @@ from torch import nn
 from torchrl.modules import ProbabilisticActor
 from torchrl.objectives import ClipPPOLoss
 
-from infodist.loop.models import make_actor_critic
+from infodist.loop.models import actor_critic_networks, make_actor_critic
 from infodist.loop.ppo import PPOConfig, loss_total, make_ppo_loss
 from infodist.loop.stacked import stack_actor_critic
-from infodist.loop.tensor_loss import TensorClipPPOLoss, actor_critic_networks
+from infodist.loop.tensor_loss import TensorClipPPOLoss
 from tests.conftest import ppo_minibatch
 
 

@@ -6,9 +6,12 @@ is written to ``critic_features`` because the feature-rank analysis and InFeR re
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Any
+
 import torch
 import torch.nn.functional as F
-from tensordict.nn import TensorDictModule, TensorDictSequential
+from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
 from torch import nn
 from torchrl.modules import ActorValueOperator, ProbabilisticActor
 
@@ -124,3 +127,40 @@ def policy_networks(model: ActorValueOperator) -> tuple[nn.Module, nn.Module]:
         if isinstance(module, TensorDictModule) and len(module.out_keys) == 1:
             found.setdefault(module.out_keys[0], module.module)
     return found[EMBED_KEY], found[LOGITS_KEY]
+
+
+def network_leaves(model: nn.Module) -> list[TensorDictModule]:
+    """The TensorDict modules that wrap plain networks, in module order."""
+    return [
+        m
+        for m in model.modules()
+        if type(m) is TensorDictModule and not isinstance(m.module, TensorDictModuleBase)
+    ]
+
+
+@dataclass(frozen=True)
+class ActorCriticNetworks:
+    """The plain networks of ``make_actor_critic``'s operator, in the order they run."""
+
+    obs_key: Any
+    encoder: nn.Module
+    actor_head: nn.Module
+    critic_features: nn.Module
+    critic_value: nn.Module
+
+
+def actor_critic_networks(
+    model: nn.Module, value_key: Any = VALUE_KEY
+) -> ActorCriticNetworks | None:
+    """The four networks of a ``make_actor_critic``-shaped operator (stacked or not), for
+    code that calls them on tensors; None where the model is wired otherwise (callers then
+    go through the TensorDict modules)."""
+    leaves = network_leaves(model)
+    wiring = [(list(m.in_keys), list(m.out_keys)) for m in leaves]
+    expected_out = [[EMBED_KEY], [LOGITS_KEY], [FEATURES_KEY], [value_key]]
+    if len(leaves) != 4 or [w[1] for w in wiring] != expected_out:
+        return None
+    if [w[0] for w in wiring[1:]] != [[EMBED_KEY], [EMBED_KEY], [FEATURES_KEY]]:
+        return None
+    encoder, actor_head, features, value = (m.module for m in leaves)
+    return ActorCriticNetworks(wiring[0][0][0], encoder, actor_head, features, value)

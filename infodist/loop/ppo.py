@@ -12,8 +12,14 @@ from torchrl.modules import ActorValueOperator
 from torchrl.objectives import ClipPPOLoss, LossModule
 
 from infodist.loop.advantage import CollectedBatchGAE
-from infodist.loop.models import EMBED_KEY, FEATURES_KEY, LOGITS_KEY, VALUE_KEY
-from infodist.loop.tensor_loss import TensorClipPPOLoss, actor_critic_networks
+from infodist.loop.models import (
+    EMBED_KEY,
+    FEATURES_KEY,
+    LOGITS_KEY,
+    VALUE_KEY,
+    actor_critic_networks,
+)
+from infodist.loop.tensor_loss import TensorClipPPOLoss
 
 #: Network outputs stored at collection time; the loss recomputes them with gradients.
 COLLECTION_ONLY_KEYS = (EMBED_KEY, LOGITS_KEY, FEATURES_KEY)

@@ -8,10 +8,9 @@ from typing import Any
 
 import torch
 import torch.nn.functional as F
-from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from torch import nn
 
-from infodist.loop.models import ConvEncoder, make_actor_critic, patches_2x2
+from infodist.loop.models import ConvEncoder, make_actor_critic, network_leaves, patches_2x2
 
 
 class Stacked(nn.Module):
@@ -111,15 +110,6 @@ def stack_networks(modules: Sequence[nn.Module]) -> Stacked:
     if isinstance(modules[0], nn.Sequential):
         return StackedMLP(modules)
     raise ValueError(f"cannot stack a {type(modules[0]).__name__} network")
-
-
-def network_leaves(model: nn.Module) -> list[TensorDictModule]:
-    """The TensorDict modules that wrap plain networks, in module order."""
-    return [
-        m
-        for m in model.modules()
-        if type(m) is TensorDictModule and not isinstance(m.module, TensorDictModuleBase)
-    ]
 
 
 def stack_actor_critic(models: Sequence[nn.Module], obs_shape, num_actions: int):

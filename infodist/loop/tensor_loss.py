@@ -15,50 +15,15 @@ no advantage in the batch), the forward is ClipPPOLoss's own.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from tensordict.nn import TensorDictModule, TensorDictModuleBase, dispatch
-from torch import nn
+from tensordict.nn import dispatch
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.utils import distance_loss
 
-from infodist.loop.models import EMBED_KEY, FEATURES_KEY, LOGITS_KEY
-
-
-@dataclass(frozen=True)
-class ActorCriticNetworks:
-    """The plain networks of ``make_actor_critic``'s operator, in the order they run."""
-
-    obs_key: Any
-    encoder: nn.Module
-    actor_head: nn.Module
-    critic_features: nn.Module
-    critic_value: nn.Module
-
-
-def actor_critic_networks(model: nn.Module, value_key: Any) -> ActorCriticNetworks | None:
-    """The four networks of a ``make_actor_critic``-shaped operator (stacked or not), or
-    None where the model is wired otherwise (then the loss runs ClipPPOLoss's forward)."""
-    leaves = [
-        m
-        for m in model.modules()
-        if type(m) is TensorDictModule and not isinstance(m.module, TensorDictModuleBase)
-    ]
-    wiring = [(list(m.in_keys), list(m.out_keys)) for m in leaves]
-    if len(leaves) != 4 or [w[1] for w in wiring] != [
-        [EMBED_KEY],
-        [LOGITS_KEY],
-        [FEATURES_KEY],
-        [value_key],
-    ]:
-        return None
-    if [w[0] for w in wiring[1:]] != [[EMBED_KEY], [EMBED_KEY], [FEATURES_KEY]]:
-        return None
-    encoder, actor_head, features, value = (m.module for m in leaves)
-    return ActorCriticNetworks(wiring[0][0][0], encoder, actor_head, features, value)
+from infodist.loop.models import ActorCriticNetworks
 
 
 class TensorClipPPOLoss(ClipPPOLoss):
