@@ -20,8 +20,6 @@ import sys
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
-from multiprocessing import forkserver, get_all_start_methods, get_context
-from multiprocessing.context import BaseContext
 from pathlib import Path
 from typing import Any
 
@@ -41,32 +39,12 @@ from infodist.errors import ConfigError, InfodistError
 from infodist.loop.checkpoint import load_checkpoint, read_meta
 from infodist.loop.population import not_poolable
 from infodist.runs.files import CHECKPOINT_NAME, SUMMARY_NAME
+from infodist.worker_server import start_worker_server
 
 log = logging.getLogger(__name__)
 
 #: Keys in which the runs of one population may differ.
 PER_RUN_KEYS = ("seed", "run_dir", "init_from")
-
-
-#: What a sweep worker imports before it can build a trainer (the fork server's preload).
-WORKER_MODULES = ("infodist.loop.population", "infodist.loop.trainer", "infodist.train")
-
-
-def worker_context() -> BaseContext:
-    """The sweep workers' start method: a fork server where the platform has one.
-
-    The server starts before the jobs are planned and imports ``WORKER_MODULES`` once, while
-    the launcher plans; every worker then forks from it with torch, TorchRL and the project
-    imported, where a spawned worker re-imports them (~4-5 s each on this project's 2-core
-    machine, docs/benchmarks.md). The server is a fresh process that only imported modules,
-    so a worker inherits no thread, RNG or logging state of the launcher's, as with spawn.
-    Spawn where there is no fork server (Windows)."""
-    if "forkserver" not in get_all_start_methods():
-        return get_context("spawn")
-    context = get_context("forkserver")
-    context.set_forkserver_preload(list(WORKER_MODULES))
-    forkserver.ensure_running()
-    return context
 
 
 def plan_task(cfg: DictConfig) -> Any:
@@ -183,7 +161,9 @@ class PopulationLauncher(Launcher):
         assert self.config is not None and self.hydra_context is not None
         setup_globals()
         configure_log(self.config.hydra.hydra_logging, self.config.hydra.verbose)
-        context = worker_context()  # first: its imports overlap the planning below
+        # the workers' fork server (started already by `python -m infodist.train` for a
+        # population sweep): its imports overlap the planning below
+        context = start_worker_server()
         Path(str(self.config.hydra.sweep.dir)).mkdir(parents=True, exist_ok=True)
         returns, planned = [], []
         for i, overrides in enumerate(job_overrides):

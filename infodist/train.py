@@ -7,12 +7,19 @@ from __future__ import annotations
 
 import sys
 
-import hydra
-from omegaconf import DictConfig, OmegaConf
+if __name__ == "__main__":
+    from infodist.worker_server import population_sweep, start_worker_server
 
-from infodist.config import register_schema
-from infodist.errors import InfodistError
-from infodist.runs.keys import run_name
+    if population_sweep(sys.argv[1:]):
+        # before this process imports torch: the workers' server imports on the other core
+        start_worker_server()
+
+import hydra  # noqa: E402 (after the fork server's start)
+from omegaconf import DictConfig, OmegaConf  # noqa: E402
+
+from infodist.config import register_schema  # noqa: E402
+from infodist.errors import InfodistError  # noqa: E402
+from infodist.runs.keys import run_name  # noqa: E402
 
 OmegaConf.register_new_resolver("infodist.run_name", run_name, replace=True)
 register_schema()

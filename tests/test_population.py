@@ -16,13 +16,18 @@ from torch import nn
 
 from infodist.config import compose
 from infodist.errors import ConfigError
-from infodist.launcher import WORKER_MODULES, Planned, group_runs, not_poolable, worker_context
+from infodist.launcher import Planned, group_runs, not_poolable
 from infodist.loop import population
 from infodist.loop.checkpoint import load_checkpoint
 from infodist.loop.models import ConvEncoder, mlp_head
 from infodist.loop.population import PopulationTrainer
 from infodist.loop.stacked import StackedEncoder, StackedMLP, clip_grad_norm_per_run
 from infodist.loop.trainer import Trainer
+from infodist.worker_server import (
+    WORKER_MODULES,
+    population_sweep,
+    start_worker_server,
+)
 from tests.conftest import NEEDS_CPP, ROOT, TINY, run_module
 
 #: Three PPO iterations of 4 x 32 frames on the 1-room task, evaluated after each; the
@@ -298,8 +303,15 @@ def test_population_module_documents_what_it_does_not_log():
 def test_sweep_workers_fork_with_the_training_modules_imported():
     """A sweep worker forks from the fork server with torch and the trainer imported (no
     per-worker import); the probe is a builtin, so unpickling it imports nothing."""
-    context = worker_context()
+    context = start_worker_server()
     assert context.get_start_method() == "forkserver"
     probe = f"all(m in __import__('sys').modules for m in {WORKER_MODULES!r} + ('torch',))"
     with ProcessPoolExecutor(1, mp_context=context) as pool:
         assert pool.submit(eval, probe).result()
+
+
+def test_only_a_population_multirun_starts_the_fork_server_early():
+    assert population_sweep(["-m", "hydra/launcher=population", "seed=0,1"])
+    assert population_sweep(["--multirun", "seed=0,1", "hydra/launcher=population"])
+    assert not population_sweep(["hydra/launcher=population"])  # a single job
+    assert not population_sweep(["-m", "seed=0,1"])  # the basic launcher
