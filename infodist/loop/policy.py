@@ -26,13 +26,16 @@ class GreedyPolicy:
         self.device = next(model.parameters()).device
         self._networks = actor_critic_networks(model)
 
+    def _tensor(self, obs: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor(np.asarray(obs, dtype=np.uint8)).to(self.device)
+
     def _td(self, obs: np.ndarray) -> TensorDict:
-        obs_t = torch.as_tensor(np.asarray(obs, dtype=np.uint8)).to(self.device)
+        obs_t = self._tensor(obs)
         return TensorDict({OBS_KEY: obs_t}, batch_size=obs_t.shape[:1])
 
     @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
-        return self.act_tensor(self._td(obs).get(OBS_KEY)).cpu().numpy()
+        return self.act_tensor(self._tensor(obs)).cpu().numpy()
 
     @torch.no_grad()
     def act_tensor(self, obs: torch.Tensor) -> torch.Tensor:
@@ -41,7 +44,7 @@ class GreedyPolicy:
         On ``make_actor_critic``'s model the networks run on the tensor and the action is
         the mode of the policy's ``Categorical`` computed as torch computes it (the argmax
         of the softmax of the normalised logits): the same actions as the TensorDict path,
-        ~25% less time per call, which every periodic evaluation pays per step."""
+        without its per-call plumbing, which every periodic evaluation pays per step."""
         if self._networks is None:
             td = TensorDict({OBS_KEY: obs}, batch_size=obs.shape[:1])
             with set_exploration_type(ExplorationType.DETERMINISTIC):
