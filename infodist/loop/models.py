@@ -30,7 +30,7 @@ def patches_2x2(x: torch.Tensor) -> torch.Tensor:
     n, h, w, c = x.shape
     if h == 2 and w == 2:
         # One patch, the whole map: a transpose instead of four slices and a stack (whose
-        # backward zero-fills four map-sized gradients), ~0.15 ms less per 256 maps.
+        # backward zero-fills four map-sized gradients).
         return x.permute(0, 3, 1, 2).reshape(n, 1, 1, 4 * c)
     shifted = (x[:, :-1, :-1], x[:, :-1, 1:], x[:, 1:, :-1], x[:, 1:, 1:])
     return torch.stack(shifted, dim=-1).reshape(n, h - 1, w - 1, 4 * c)

@@ -28,7 +28,7 @@ COLLECTION_ONLY_KEYS = (EMBED_KEY, LOGITS_KEY, FEATURES_KEY)
 def minibatch_frames(frames: TensorDictBase, loss_module: LossModule) -> TensorDictBase:
     """The entries the update's minibatches carry: the collected frames without the
     collection-only network outputs and without the ``next`` entries, which GAE has used
-    by then (a 256-frame minibatch indexes 12 entries instead of 21: ~0.17 ms less each).
+    by then (a 256-frame minibatch indexes 12 entries instead of 21).
     A loss that reads ``next`` in its minibatches (a TD objective, or ClipPPOLoss left to
     compute its own advantage) declares ``reads_next = True`` and keeps them."""
     if getattr(loss_module, "reads_next", False):

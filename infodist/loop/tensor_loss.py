@@ -1,9 +1,10 @@
 """TorchRL's ClipPPOLoss with its forward computed on plain tensors.
 
-Per 256-frame minibatch, ClipPPOLoss's forward and backward cost ~5 ms on one core, of
-which ~2.9 ms are the networks; the rest is generic plumbing: a TensorDict clone, the
-actor's TensorDict sequence, a ``Categorical`` built with argument validation, a host sync
-checking the entropy is finite, ``named_apply`` over the outputs. ``TensorClipPPOLoss`` is
+Per 256-frame minibatch, ClipPPOLoss's forward and backward cost 4.29 ms on one core, of
+which the networks are 2.50 ms (``scripts/bench_loss.py``, docs/benchmarks.md); much of the
+rest is generic plumbing: a TensorDict clone, the actor's TensorDict sequence, a
+``Categorical`` built with argument validation, a host sync checking the entropy is finite.
+This path costs 3.75 ms. ``TensorClipPPOLoss`` is
 a ``ClipPPOLoss`` (the same constructor, parameters, state-dict keys, coefficients and
 ``set_keys``) whose forward calls the actor-critic's four plain networks and writes every
 entry ClipPPOLoss's forward writes, from the same operations: outputs and gradients equal
