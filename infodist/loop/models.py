@@ -129,6 +129,18 @@ def policy_networks(model: ActorValueOperator) -> tuple[nn.Module, nn.Module]:
     return found[EMBED_KEY], found[LOGITS_KEY]
 
 
+def categorical_log_pmf(logits: torch.Tensor, owner: str) -> torch.Tensor:
+    """``Categorical(logits=logits).logits`` (the normalised log-probabilities), refusing
+    non-finite logits as the distribution's argument validation does; ``owner`` names the
+    caller in the error."""
+    if not torch.isfinite(logits).all():
+        raise ValueError(
+            f"{owner}: the policy's logits are not finite (the run diverged); "
+            "a Categorical cannot be built from them"
+        )
+    return logits - logits.logsumexp(dim=-1, keepdim=True)
+
+
 def network_leaves(model: nn.Module) -> list[TensorDictModule]:
     """The TensorDict modules that wrap plain networks, in module order."""
     return [

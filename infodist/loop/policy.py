@@ -12,7 +12,13 @@ from torchrl.modules import ActorValueOperator
 
 from infodist.envs.vector_env import NUM_ACTIONS
 from infodist.loop.checkpoint import load_checkpoint
-from infodist.loop.models import FEATURES_KEY, OBS_KEY, actor_critic_networks, make_actor_critic
+from infodist.loop.models import (
+    FEATURES_KEY,
+    OBS_KEY,
+    actor_critic_networks,
+    categorical_log_pmf,
+    make_actor_critic,
+)
 from infodist.runs.files import CHECKPOINT_NAME
 
 
@@ -50,9 +56,7 @@ class GreedyPolicy:
             with set_exploration_type(ExplorationType.DETERMINISTIC):
                 return self._policy(td).get("action")
         logits = self._networks.actor_head(self._networks.encoder(obs))
-        if not torch.isfinite(logits).all():
-            raise ValueError("GreedyPolicy: the policy's logits are not finite")
-        log_pmf = logits - logits.logsumexp(dim=-1, keepdim=True)
+        log_pmf = categorical_log_pmf(logits, "GreedyPolicy")
         return torch.softmax(log_pmf, dim=-1).argmax(dim=-1)
 
     @torch.no_grad()

@@ -24,7 +24,7 @@ from tensordict.nn import dispatch
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.utils import distance_loss
 
-from infodist.loop.models import ActorCriticNetworks
+from infodist.loop.models import ActorCriticNetworks, categorical_log_pmf
 
 
 class TensorClipPPOLoss(ClipPPOLoss):
@@ -61,14 +61,8 @@ class TensorClipPPOLoss(ClipPPOLoss):
             tensordict.get(keys.advantage), tensordict, update_norm=False
         )
         embedding = nets.encoder(tensordict.get(nets.obs_key))
-        logits = nets.actor_head(embedding)
-        if not torch.isfinite(logits).all():
-            raise ValueError(
-                "TensorClipPPOLoss: the policy's logits are not finite (the run diverged); "
-                "a Categorical cannot be built from them"
-            )
         # Categorical(logits=...)'s normalised logits, log_prob and entropy.
-        log_pmf = logits - logits.logsumexp(dim=-1, keepdim=True)
+        log_pmf = categorical_log_pmf(nets.actor_head(embedding), "TensorClipPPOLoss")
         action = tensordict.get(keys.action).long().unsqueeze(-1)
         log_prob = log_pmf.gather(-1, action).squeeze(-1)
         prev_log_prob = tensordict.get(keys.sample_log_prob)
