@@ -4,12 +4,14 @@ Rows (each in its own child process, one torch thread, interleaved over ``--repe
 plain minigrid (the project's gym env with minigrid's own ``gen_obs``, one env, resets
 included), the project's gym env with its numpy observation encoder, the layout generation
 cost per reset (the gym env's ``reset(seed=...)``, what the engine's layout stream runs), and
-the engine (``BatchedMiniGridEnv.step_tensors``: view, statistics, auto-resets) at each N,
+the engine (``BatchedMiniGridEnv.step_tensors``: view, statistics, auto-resets) at each N
+(and each ``--array-backends``: numpy or torch arrays, ``infodist.envs.batched.arrays``),
 its layouts generated ahead of time (:meth:`LayoutStream.prefetch`) so the timed loop is the
 step alone; ``all-in`` charges the layouts it consumed at the measured generation cost to the
 same core. Memory: the child's peak RSS.
 
-    python -m scripts.bench_batched [--env multiroom_n2] [--sizes 256,1024,4096] [--out FILE]
+    python -m scripts.bench_batched [--env multiroom_n2] [--sizes 256,1024,4096]
+        [--array-backends numpy,torch] [--out FILE]
 """
 
 from __future__ import annotations
@@ -60,13 +62,15 @@ def layouts_needed(num_envs: int, steps: int) -> int:
     return num_envs + num_envs * (steps + 12) // 12
 
 
-def engine_rate(env_name: str, num_envs: int, steps: int, device: str, pool: str) -> dict:
+def engine_rate(
+    env_name: str, num_envs: int, steps: int, device: str, pool: str, arrays: str = "auto"
+) -> dict:
     import torch
 
     from infodist.envs import make_batched_env
     from infodist.envs.batched import Layouts
 
-    env = make_batched_env(env_name, num_envs, seed=0, device=device)
+    env = make_batched_env(env_name, num_envs, seed=0, device=device, array_backend=arrays)
     stream = env.engine.layouts
     with np.load(pool) as saved:  # generated ahead of time, the stream's own first layouts
         count = layouts_needed(num_envs, steps)
@@ -112,7 +116,12 @@ def run_child(spec: dict) -> None:
         out = layout_cost(spec["env"], spec["count"])
     else:
         out = engine_rate(
-            spec["env"], spec["num_envs"], spec["steps"], spec["device"], spec["pool"]
+            spec["env"],
+            spec["num_envs"],
+            spec["steps"],
+            spec["device"],
+            spec["pool"],
+            spec.get("arrays", "auto"),
         )
     out["rss_mb"] = peak_rss_mb()
     print(json.dumps(out))
@@ -168,6 +177,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--layouts", type=int, default=500, help="timed layout generations")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--device", default="cpu")
+    parser.add_argument(
+        "--array-backends",
+        default="auto",
+        help="the engine's arrays, comma-separated (auto, numpy, torch): one row per N each",
+    )
     parser.add_argument("--out", type=Path)
     parser.add_argument(
         "--envpool-python",
@@ -210,15 +224,19 @@ def main(argv: list[str] | None = None) -> int:
             "num_envs": 256,
             "steps": steps_of.get(256, 1000),
         }
+    backends = args.array_backends.split(",")
     for n in sizes:
-        specs[f"engine N={n}"] = {
-            "kind": "engine",
-            "env": env,
-            "num_envs": n,
-            "steps": steps_of[n],
-            "device": args.device,
-            "pool": str(pool),
-        }
+        for arrays in backends:
+            label = f"engine N={n}" + ("" if backends == ["auto"] else f" ({arrays} arrays)")
+            specs[label] = {
+                "kind": "engine",
+                "env": env,
+                "num_envs": n,
+                "steps": steps_of[n],
+                "device": args.device,
+                "pool": str(pool),
+                "arrays": arrays,
+            }
     runs: dict[str, list[dict]] = {name: [] for name in specs}
     for _ in range(args.repeats):
         for name, spec in specs.items():

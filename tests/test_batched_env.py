@@ -32,6 +32,9 @@ from tests.conftest import NEEDS_CPP
 TASKS = tuple(SPECS)  # the 7 curriculum tasks and the 1-room sanity task
 #: Where the engine under test runs: scripts/gpu_check.sh sets INFODIST_TEST_DEVICE=cuda.
 DEVICE = os.environ.get("INFODIST_TEST_DEVICE", "cpu")
+#: The engine's array backends on DEVICE (numpy holds the envs on the CPU only; the default
+#: there). Every equivalence test runs each.
+BACKENDS = ["numpy", "torch"] if torch.device(DEVICE).type == "cpu" else ["torch"]
 DIR_OF_STEP = {(1, 0): 0, (0, 1): 1, (-1, 0): 2, (0, -1): 3}
 
 
@@ -141,14 +144,27 @@ def assert_same_obs(out: dict[str, np.ndarray], twin: Twin, where: str) -> None:
 
 
 def run_lockstep(
-    name: str, num_envs: int, steps: int, policy: str, seed: int = 0, compile: bool = False
+    name: str,
+    num_envs: int,
+    steps: int,
+    policy: str,
+    seed: int = 0,
+    compile: bool = False,
+    backend: str = "auto",
 ) -> dict:
     """Step the batched env and its gym twin with the same actions; compare everything."""
     rng = np.random.default_rng(seed)
     env = make_batched_env(
-        name, num_envs, seed=seed, device=DEVICE, full_grid=True, compile_step=compile
+        name,
+        num_envs,
+        seed=seed,
+        device=DEVICE,
+        full_grid=True,
+        compile_step=compile,
+        array_backend=backend,
     )
     assert env.engine.compiled is compile
+    assert backend == "auto" or env.engine.ops.name == backend
     twin = Twin(name, num_envs, seed)
     for i in range(num_envs):
         twin.reset(i, policy, rng)
@@ -185,29 +201,33 @@ def run_lockstep(
     return counts
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("name", TASKS)
-def test_random_actions_match_gym(name: str) -> None:
+def test_random_actions_match_gym(name: str, backend: str) -> None:
     steps = 20 * SPECS[name].rooms + 5  # past the horizon: every env resets at least once
-    counts = run_lockstep(name, num_envs=12, steps=steps, policy="random")
+    counts = run_lockstep(name, num_envs=12, steps=steps, policy="random", backend=backend)
     assert counts["transitions"] == 12 * steps and counts["episodes"] >= 12
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("name", TASKS)
-def test_oracle_plans_match_gym(name: str) -> None:
-    counts = run_lockstep(name, num_envs=6, steps=35, policy="oracle")
+def test_oracle_plans_match_gym(name: str, backend: str) -> None:
+    counts = run_lockstep(name, num_envs=6, steps=35, policy="oracle", backend=backend)
     assert counts["successes"] >= 6  # every first episode is solved, rewards compared
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("name", TASKS)
-def test_oracle_prefix_then_random_match_gym(name: str) -> None:
-    run_lockstep(name, num_envs=6, steps=40, policy="mixed", seed=1)
+def test_oracle_prefix_then_random_match_gym(name: str, backend: str) -> None:
+    run_lockstep(name, num_envs=6, steps=40, policy="mixed", seed=1, backend=backend)
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("policy", ["random", "oracle", "mixed"])
 @pytest.mark.parametrize("name", TASKS)
-def test_10k_transitions_match_gym(name: str, policy: str) -> None:
-    counts = run_lockstep(name, num_envs=50, steps=200, policy=policy, seed=11)
+def test_10k_transitions_match_gym(name: str, policy: str, backend: str) -> None:
+    counts = run_lockstep(name, num_envs=50, steps=200, policy=policy, seed=11, backend=backend)
     assert counts["transitions"] == 10_000
     print(name, policy, counts)
 
@@ -270,31 +290,36 @@ def load_state(engine: BatchedEngine, env: gym.Env) -> None:
 
     engine.load(torch.tensor([0]), Layouts(grid[None], contents[None], agent[None]))
     if carrying is not None:
-        engine.carrying[0] = torch.tensor(carrying.encode(), dtype=torch.uint8)
+        host = engine.ops.from_host  # the engine's own arrays (numpy or torch)
+        engine.carrying[0] = host(np.array(carrying.encode(), dtype=np.uint8))
         if getattr(carrying, "contains", None) is not None:
-            engine.carried_contents[0] = torch.tensor(carrying.contains.encode())
+            engine.carried_contents[0] = host(np.array(carrying.contains.encode(), np.uint8))
     engine.step_count[0] = u.step_count
 
 
 def replay(env: gym.Env, actions: list[int]) -> list[tuple[float, bool, bool]]:
-    """Step the gym env and a one-env engine loaded with its state; compare every step."""
+    """Step the gym env and a one-env engine per array backend, each loaded with its state;
+    compare every step."""
     name = next(n for n, s in SPECS.items() if s.gym_id == env.spec.id)
-    engine = BatchedEngine(stream_of(name), 1)
-    load_state(engine, env)
+    engines = {b: BatchedEngine(stream_of(name), 1, DEVICE, array_backend=b) for b in BACKENDS}
     view, full = reference_obs(env)
-    assert np.array_equal(engine.observe()[0].numpy(), view), "start: view"
-    assert np.array_equal(engine.observe_full()[0].numpy(), full), "start: full grid"
+    for backend, engine in engines.items():
+        load_state(engine, env)
+        assert np.array_equal(engine.observe()[0].cpu().numpy(), view), f"{backend} start: view"
+        start_full = engine.observe_full()[0].cpu().numpy()
+        assert np.array_equal(start_full, full), f"{backend} start: full grid"
     outcomes, held = [], []
     for t, action in enumerate(actions):
         _, reward, terminated, truncated, _ = env.step(action)
-        result = engine.step(torch.tensor([action]), full=True)
         view, full = reference_obs(env)
-        where = f"step {t} ({Actions(action).name})"
-        assert np.array_equal(result.observation[0].numpy(), view), f"{where}: view"
-        assert np.array_equal(result.full[0].numpy(), full), f"{where}: full grid"
-        assert result.reward[0].item() == np.float32(reward), f"{where}: reward"
-        assert bool(result.terminated[0]) == terminated, f"{where}: terminated"
-        assert bool(result.truncated[0]) == truncated, f"{where}: truncated"
+        for backend, engine in engines.items():
+            result = engine.step(torch.tensor([action]), full=True)
+            where = f"{backend} step {t} ({Actions(action).name})"
+            assert np.array_equal(result.observation[0].cpu().numpy(), view), f"{where}: view"
+            assert np.array_equal(result.full[0].cpu().numpy(), full), f"{where}: full grid"
+            assert result.reward[0].item() == np.float32(reward), f"{where}: reward"
+            assert bool(result.terminated[0]) == terminated, f"{where}: terminated"
+            assert bool(result.truncated[0]) == truncated, f"{where}: truncated"
         outcomes.append((reward, terminated, truncated))
         held.append(None if env.unwrapped.carrying is None else env.unwrapped.carrying.type)
         if terminated or truncated:
@@ -506,4 +531,16 @@ def test_device_is_kept() -> None:
     env = make_batched_env("multiroom_n1", 2, seed=0, device=DEVICE)
     td = env.rollout(3)
     assert all(v.device.type == torch.device(DEVICE).type for v in td.values(True, True))
-    assert env.engine.grid.device.type == torch.device(DEVICE).type
+    engine = env.engine
+    returned = [engine.observe(), engine.observe_full(), engine.inner_grid(), *engine.agent_xy]
+    assert all(v.device.type == torch.device(DEVICE).type for v in returned)
+    # the default arrays: numpy on the CPU (cheaper dispatch), torch on any other device
+    assert engine.ops.name == ("numpy" if torch.device(DEVICE).type == "cpu" else "torch")
+
+
+def test_array_backend_errors_name_the_value_and_the_choices() -> None:
+    stream = stream_of("multiroom_n1")
+    with pytest.raises(ValueError, match="'jax'.*expected one of"):
+        BatchedEngine(stream, 1, array_backend="jax")
+    with pytest.raises(ValueError, match="needs array backend 'torch'"):
+        BatchedEngine(stream, 1, compile=True, array_backend="numpy")

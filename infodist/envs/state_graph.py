@@ -18,11 +18,11 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import torch
 from minigrid.core.world_object import WorldObj
 from minigrid.wrappers import ImgObsWrapper
 
 from infodist.envs import NUM_ACTIONS
+from infodist.envs.batched.arrays import NumpyOps
 from infodist.envs.batched.observe import ViewTables, egocentric, full_grid
 from infodist.envs.fast_obs import FullGridObs, GridCodes
 from infodist.envs.oracle import (
@@ -47,6 +47,8 @@ UNREACHABLE = np.iinfo(np.int32).max
 #: Room labels of :attr:`StateGraph.room`.
 FIRST_ROOM, DOORWAY, LATER_ROOMS = 0, 1, 2
 ROOM_NAMES = ("first_room", "doorway", "later_rooms")
+
+_NUMPY = NumpyOps()  # the views are computed on the host, as numpy arrays
 
 
 @dataclass
@@ -165,21 +167,20 @@ class _Renderer:
         u, width = self.u, self.problem.width
         codes = GridCodes(u.grid, u.agent_view_size)
         xs, ys = cells % width, cells // width
-        # one grid per pose, as a broadcast view: full_grid clones it into dense memory
-        scene = torch.from_numpy(codes.inner).expand(len(cells), -1, -1, -1)
-        dirs = torch.from_numpy(directions)
-        full = full_grid(scene, torch.from_numpy(xs), torch.from_numpy(ys), dirs).numpy()
+        # one grid per pose, as a broadcast view: full_grid copies it into dense memory
+        scene = np.broadcast_to(codes.inner, (len(cells), *codes.inner.shape))
+        full = full_grid(_NUMPY, scene, xs, ys, directions)
         if self.view_kind == "full":
             return full, full  # the caller copies each row out
         stride = codes.codes.shape[1]
         flat = np.concatenate([codes.codes.reshape(-1, 3), np.zeros((1, 3), np.uint8)])
         pad = u.agent_view_size - 1
-        index = torch.from_numpy((xs + pad) * stride + ys + pad)
+        index = (xs + pad) * stride + ys + pad
         held = np.zeros(3, np.uint8) if u.carrying is None else np.array(u.carrying.encode())
-        carrying = torch.from_numpy(np.repeat(held[None].astype(np.uint8), len(cells), 0))
+        carrying = np.repeat(held[None].astype(np.uint8), len(cells), 0)
         tables = _view_tables(u.agent_view_size, stride)
-        views = egocentric(torch.from_numpy(flat), index, dirs, carrying, tables)
-        return views.numpy(), full
+        views = egocentric(_NUMPY, flat, index, directions, carrying, tables)
+        return views, full
 
     @property
     def view_kind(self) -> str | None:
@@ -206,7 +207,7 @@ def _plain_image_env(env: gym.Env) -> bool:
 
 @functools.lru_cache(maxsize=8)
 def _view_tables(view: int, stride: int) -> ViewTables:
-    return ViewTables(view, stride, "cpu")
+    return ViewTables(view, stride, _NUMPY)
 
 
 def _forward_cell(problem: _Problem, cell: int, direction: int) -> int:

@@ -6,7 +6,6 @@ a carried object, or a box's contents, is the same 3 bytes with type 0 for "noth
 
 from __future__ import annotations
 
-import torch
 from minigrid.core.actions import Actions
 from minigrid.core.constants import COLOR_TO_IDX, DIR_TO_VEC, OBJECT_TO_IDX, STATE_TO_IDX
 
@@ -44,13 +43,11 @@ OVERLAP_TYPES = (EMPTY, FLOOR, GOAL, LAVA)
 PICKUP_TYPES = (KEY, BALL, BOX)
 
 
-def type_table(types: tuple[int, ...], device: torch.device | str) -> torch.Tensor:
-    """A bool lookup table over object types, true for ``types``."""
-    table = torch.zeros(NUM_TYPES, dtype=torch.bool, device=device)
-    table[list(types)] = True
-    return table
+def type_table(types: tuple[int, ...]) -> list[bool]:
+    """A lookup table over object types, true for ``types``."""
+    return [t in types for t in range(NUM_TYPES)]
 
 
-def direction_steps(stride: int, device: torch.device | str) -> torch.Tensor:
+def direction_steps(stride: int) -> list[int]:
     """Per agent direction, the flat-index step to the cell in front (``x * stride + y``)."""
-    return torch.tensor([int(dx) * stride + int(dy) for dx, dy in DIR_TO_VEC], device=device)
+    return [int(dx) * stride + int(dy) for dx, dy in DIR_TO_VEC]

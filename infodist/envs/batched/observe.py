@@ -12,39 +12,40 @@ vectorised lookups for all envs at once.
 
 from __future__ import annotations
 
-import torch
+import numpy as np
 
+from infodist.envs.batched.arrays import Array, ArrayOps
 from infodist.envs.batched.codes import AGENT, DOOR, EMPTY_CODE, NONE, OPEN, RED, WALL
 from infodist.envs.fast_obs import view_offsets, visibility_tables
 
 
 class ViewTables:
-    """The per-device constant tables of a ``view``-sized egocentric view on a padded grid
-    of column stride ``stride``."""
+    """The constant tables of a ``view``-sized egocentric view on a padded grid of column
+    stride ``stride``, as arrays of ``ops``."""
 
-    def __init__(self, view: int, stride: int, device: torch.device | str) -> None:
+    def __init__(self, view: int, stride: int, ops: ArrayOps) -> None:
         self.view = view
-        offsets = torch.tensor(
-            [o.reshape(-1).tolist() for o in view_offsets(view, stride)], device=device
+        self.offsets = ops.constant(  # [4, view * view], view cell (i, j) at i * view + j
+            [o.reshape(-1).tolist() for o in view_offsets(view, stride)], "int64"
         )
-        self.offsets = offsets  # [4, view * view], view cell (i, j) at i * view + j
         visible, above, bits = visibility_tables(view)
-        self.visible = torch.tensor(visible, dtype=torch.int64, device=device)
+        self.visible = ops.constant(visible, "int64")
         # pre-shifted: the next row's key is ``above_key[key] | row_bits``
-        self.above_key = torch.tensor(above, dtype=torch.int64, device=device) << view
-        self.hidden = ~torch.as_tensor(bits, device=device)  # [2**view, view]: bit unset
-        self.weights = (1 << torch.arange(view, device=device)).to(torch.float32)
+        self.above_key = ops.constant(np.asarray(above, dtype=np.int64) << view, "int64")
+        self.hidden = ops.constant(~np.asarray(bits), "bool")  # [2**view, view]: bit unset
+        self.weights = ops.constant(1 << np.arange(view), "float32")
         self.start_key = 1 << (view // 2) << view  # the agent's cell, mid bottom row, is seen
-        self.empty = torch.tensor(EMPTY_CODE, dtype=torch.uint8, device=device)
+        self.empty = ops.constant(EMPTY_CODE, "uint8")
 
 
 def egocentric(
-    cells: torch.Tensor,
-    agent_index: torch.Tensor,
-    agent_dir: torch.Tensor,
-    carrying: torch.Tensor,
+    ops: ArrayOps,
+    cells: Array,
+    agent_index: Array,
+    agent_dir: Array,
+    carrying: Array,
     tables: ViewTables,
-) -> torch.Tensor:
+) -> Array:
     """``gen_obs()["image"]`` of ``k`` envs: ``[k, view, view, 3]`` uint8.
 
     ``cells`` ``[M, 3]`` is every env's padded grid flattened into one array whose last row
@@ -53,31 +54,31 @@ def egocentric(
     """
     n, size = agent_index.shape[0], tables.view
     index = agent_index[:, None] + tables.offsets[agent_dir]  # [k, size * size]
-    view = cells.index_select(0, index.view(-1)).view(n, size, size, 3)  # [k, i, j, 3]
+    view = ops.rows(cells, index.reshape(-1)).reshape(n, size, size, 3)  # [k, i, j, 3]
     objects = view[..., 0]
     transparent = (objects != WALL) & ((objects != DOOR) | (view[..., 2] == OPEN))
     # row j's bits: bit i = cell (i, j) transparent (exact in float32: at most 2**view - 1)
-    row_bits = (transparent.transpose(1, 2).float() @ tables.weights).long().unbind(1)
-    keys = [row_bits[size - 1] | tables.start_key]
+    row_bits = ops.int64(ops.float32(ops.swap12(transparent)) @ tables.weights)  # [k, j]
+    keys = [row_bits[:, size - 1] | tables.start_key]
     for j in range(size - 2, -1, -1):  # process_vis: from the agent's row up
-        keys.append(tables.above_key.take(keys[-1]) | row_bits[j])
-    visible_rows = tables.visible.take(torch.stack(keys[::-1], 1))  # [k, j]
-    hidden = tables.hidden.index_select(0, visible_rows.view(-1)).view(n, size, size)
+        keys.append(ops.take(tables.above_key, keys[-1]) | row_bits[:, j])
+    visible_rows = ops.take(tables.visible, ops.stack(keys[::-1], 1))  # [k, j]
+    hidden = ops.rows(tables.hidden, visible_rows.reshape(-1)).reshape(n, size, size)
     # gather again, unseen cells from the all-zero last row (cheaper than masking 3 channels)
-    index = torch.where(hidden.transpose(1, 2).reshape(n, -1), cells.shape[0] - 1, index)
-    image = cells.index_select(0, index.view(-1)).view(n, size, size, 3)
-    image[:, size // 2, size - 1] = torch.where(carrying[:, :1] == NONE, tables.empty, carrying)
+    index = ops.where(ops.swap12(hidden).reshape(n, -1), cells.shape[0] - 1, index)
+    image = ops.rows(cells, index.reshape(-1)).reshape(n, size, size, 3)
+    image[:, size // 2, size - 1] = ops.where(carrying[:, :1] == NONE, tables.empty, carrying)
     return image
 
 
 def full_grid(
-    grid: torch.Tensor, agent_x: torch.Tensor, agent_y: torch.Tensor, agent_dir: torch.Tensor
-) -> torch.Tensor:
+    ops: ArrayOps, grid: Array, agent_x: Array, agent_y: Array, agent_dir: Array
+) -> Array:
     """``FullyObsWrapper``'s image of every env: the unpadded grid ``[N, W, H, 3]`` (copied)
     with the agent's cell ``(10, red, dir)``."""
-    image = grid.clone()
-    rows = torch.arange(grid.shape[0], device=grid.device)
+    image = ops.copy(grid)
+    rows = ops.arange(grid.shape[0])
     image[rows, agent_x, agent_y, 0] = AGENT
     image[rows, agent_x, agent_y, 1] = RED
-    image[rows, agent_x, agent_y, 2] = agent_dir.to(torch.uint8)
+    image[rows, agent_x, agent_y, 2] = ops.uint8(agent_dir)
     return image

@@ -45,8 +45,10 @@ class BatchedMiniGridEnv(EnvBase):
     ``offpath_visits`` counts visits to one off-path cell per episode (module docstring); the
     cells are drawn from a generator seeded with ``seed``. ``compile_step`` runs the
     engine's transition as one ``torch.compile``'d graph, under both APIs (the same
-    transitions, a first step that compiles). TorchRL's own ``compile=`` kwarg compiles
-    ``step_and_maybe_reset`` around it (the TensorDict path only).
+    transitions, a first step that compiles). ``array_backend`` is the engine's
+    (``infodist.envs.batched.arrays``: numpy on the CPU by default; the same transitions).
+    TorchRL's own ``compile=`` kwarg compiles ``step_and_maybe_reset`` around it (the
+    TensorDict path only).
     """
 
     _batch_locked = True
@@ -63,6 +65,7 @@ class BatchedMiniGridEnv(EnvBase):
         layouts: LayoutStream | PartitionedStream | None = None,
         offpath_visits: bool = False,
         compile_step: bool = False,
+        array_backend: str = "auto",
     ) -> None:
         super().__init__(batch_size=torch.Size([num_envs]), device=torch.device(device))
         self.env_name = env_name
@@ -75,7 +78,9 @@ class BatchedMiniGridEnv(EnvBase):
             layouts = LayoutStream(env_name, seed, workers=layout_workers, offpath=offpath_visits)
         elif offpath_visits and not layouts.offpath:
             raise ValueError("offpath_visits needs a layout stream made with offpath=True")
-        self.engine = BatchedEngine(layouts, num_envs, self.device, compile=compile_step)
+        self.engine = BatchedEngine(
+            layouts, num_envs, self.device, compile=compile_step, array_backend=array_backend
+        )
         d = self.device
         self._return = torch.zeros(n, dtype=torch.float32, device=d)
         self._length = torch.zeros(n, dtype=torch.int64, device=d)
@@ -167,7 +172,7 @@ class BatchedMiniGridEnv(EnvBase):
         where the layout has none), and no visits yet."""
         if not self.offpath_visits:
             return
-        cells = self.engine.offpath[envs]
+        cells = self.engine.offpath_cells(envs)
         count = (cells >= 0).sum(1)
         u = torch.rand(len(envs), generator=self._cell_draws, device=self.device)
         pick = (u * count).long().clamp(max=(count - 1).clamp(min=0))
@@ -183,7 +188,7 @@ class BatchedMiniGridEnv(EnvBase):
             self._fresh.zero_()
             self._return.zero_()
             self._length.zero_()
-            self._draw_visit_cells(self.engine.rows)
+            self._draw_visit_cells(torch.arange(self.num_envs, device=self.device))
             none = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
             self._current = {**self._observations(None), **self._stats(none)}
             return dict(self._current)
@@ -287,5 +292,5 @@ def make_batched_env(
     """``num_envs`` envs of task ``name`` (config name or gym id) stepped at once on
     ``device``: a TorchRL env with batch size ``[num_envs]`` (:class:`BatchedMiniGridEnv`;
     ``kwargs``: ``full_obs``, ``full_grid``, ``layout_workers``, ``offpath_visits``,
-    ``compile_step``)."""
+    ``compile_step``, ``array_backend``)."""
     return BatchedMiniGridEnv(name, num_envs, seed=seed, device=device, **kwargs)
