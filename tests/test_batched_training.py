@@ -12,6 +12,7 @@ import torch
 from omegaconf import open_dict
 
 from infodist.config import compose
+from infodist.envs import make_batched_env
 from infodist.errors import ConfigError
 from infodist.loop.build import make_collector
 from infodist.loop.population import not_poolable
@@ -60,6 +61,32 @@ def test_the_batched_collector_fills_plain_ppo_batches_on_the_configs_device(mak
     env, step = done.nonzero()[0].tolist()
     if step + 1 < batch.shape[1]:
         assert int(batch.get("episode_length")[env, step + 1, 0]) == 0
+
+
+def test_a_collected_batch_is_the_envs_transitions_in_step_order(make_cfg):
+    """Every step of a batch lands at its own time index: replaying the batch's actions on a
+    twin env (same seed) gives its next entries step by step, and each root observation is
+    the previous step's next observation unless that step ended an episode."""
+    trainer = Trainer(make_cfg(BATCHED, "env=multiroom_n1", f"device={DEVICE}"))
+    envs, steps = 4, 32
+    env = make_batched_env("multiroom_n1", envs, seed=5, device=DEVICE)
+    rollout = TensorRollout(env, trainer.model, envs * steps, envs * steps)
+    batch = rollout.rollout()
+    twin = make_batched_env("multiroom_n1", envs, seed=5, device=DEVICE)
+    current = twin.reset_tensors()
+    assert torch.equal(batch.get("observation")[:, 0], current["observation"])
+    nxt = batch.get("next")
+    for t in range(steps):
+        out = twin.step_tensors(batch.get("action")[:, t])
+        for key in ("observation", "reward", "done", "episode_length"):
+            assert torch.equal(nxt.get(key)[:, t], out[key]), (key, t)
+        current = twin.reset_tensors(out["done"][:, 0])
+        if t + 1 < steps:
+            assert torch.equal(batch.get("observation")[:, t + 1], current["observation"]), t
+    done = nxt.get("done")[:, :-1, 0]
+    assert done.any() and (~done).any()
+    carried = batch.get("observation")[:, 1:][~done]
+    assert torch.equal(carried, nxt.get("observation")[:, :-1][~done])
 
 
 def test_same_seed_same_metrics_and_the_seed_matters_on_the_batched_engine(make_cfg, tmp_path):

@@ -19,6 +19,7 @@ from tensordict import TensorDict
 from infodist.envs.batched import PartitionedStream
 from infodist.envs.batched.torchrl_env import BatchedMiniGridEnv
 from infodist.loop.rollout import assemble_batch, sample_categorical
+from infodist.loop.tensor_rollout import StepStack
 
 
 class TorchStream(Protocol):
@@ -53,47 +54,36 @@ class BatchedPopulationRollout:
     def _by_run(self, tensors: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         return {key: value.view(self.k, self.n, *value.shape[1:]) for key, value in tensors.items()}
 
-    def _buffers(self, like: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        return {
-            key: torch.empty(
-                (self.k, self.n, self.steps, *v.shape[1:]), dtype=v.dtype, device=v.device
-            )
-            for key, v in like.items()
-        }
-
     @torch.no_grad()
     def rollout(
         self, encoder, actor_head, streams: Sequence[TorchStream], num_actions: int
     ) -> list[TensorDict]:
         device = self.env.device
-        root, nxt = self._buffers(self._current), {}
-        actions = torch.empty(self.k, self.n, self.steps, dtype=torch.int64, device=device)
-        log_probs = torch.empty(self.k, self.n, self.steps, device=device)
+        root, nxt = StepStack(time_dim=2), StepStack(time_dim=2)  # [K, N, steps, ...]
+        actions, log_probs = [], []
         race = torch.empty(self.k, self.n, num_actions, device=device)
-        for t in range(self.steps):
+        for _ in range(self.steps):
             current = self._by_run(self._current)
-            for key, value in current.items():
-                root[key][:, :, t] = value
+            root.add(current)
             for k, stream in enumerate(streams):
                 with stream.torch_only():
                     race[k].exponential_()
             with torch.inference_mode():
                 logits = actor_head(encoder(current["observation"]))
                 action, log_prob = sample_categorical(logits, race)
-            actions[:, :, t] = action
-            log_probs[:, :, t] = log_prob
+            actions.append(action)
+            log_probs.append(log_prob)
             out = self.env.step_tensors(action.reshape(-1))
-            if not nxt:
-                nxt = self._buffers(out)
-            for key, value in self._by_run(out).items():
-                nxt[key][:, :, t] = value
+            nxt.add(self._by_run(out))
             self._current = self.env.reset_tensors(out["done"][:, 0])
+        roots, nexts = root.stacked(), nxt.stacked()
+        all_actions, all_log_probs = torch.stack(actions, 2), torch.stack(log_probs, 2)
         return [
             assemble_batch(
-                {key: value[k] for key, value in root.items()},
-                {key: value[k] for key, value in nxt.items()},
-                actions[k],
-                log_probs[k],
+                {key: value[k] for key, value in roots.items()},
+                {key: value[k] for key, value in nexts.items()},
+                all_actions[k],
+                all_log_probs[k],
                 device,
             )
             for k in range(self.k)

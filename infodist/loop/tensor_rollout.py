@@ -2,11 +2,12 @@
 
 ``FastRollout`` steps an env's numpy arrays; an env that holds every env's state as tensors
 (``infodist.envs.batched``) hands its observations to the policy where they already are, so
-this loop never leaves the device: per step one policy call on ``[N, ...]`` observations,
-one ``step_tensors``, writes into preallocated ``[N, steps]`` buffers on the device, one
-TensorDict per batch. Actions are drawn as ``FastRollout`` draws them (the exponential race,
-``sample_categorical``), from the device's generator. A hook that acts inside the env (JSRL's
-roll-in) does so through a :class:`TensorStep`, the batched counterpart of its env transform.
+this loop never leaves the device: per step one policy call on ``[N, ...]`` observations and
+one ``step_tensors``; at the batch's end the per-step tensors are stacked into ``[N, steps]``
+ones on the device, one TensorDict per batch. Actions are drawn as ``FastRollout`` draws
+them (the exponential race, ``sample_categorical``), from the device's generator. A hook
+that acts inside the env (JSRL's roll-in) does so through a :class:`TensorStep`, the
+batched counterpart of its env transform.
 """
 
 from __future__ import annotations
@@ -23,7 +24,9 @@ from infodist.loop.rollout import Rollout, assemble_batch, sample_categorical
 class TensorEnv(Protocol):
     """What the loop needs of a batched env: ``reset_tensors(mask)`` returns every env's
     current observation entries (fresh ones where ``mask`` holds or an episode just ended),
-    ``step_tensors(actions)`` the ``next`` entries, both ``[N, ...]`` tensors on ``device``."""
+    ``step_tensors(actions)`` the ``next`` entries, both ``[N, ...]`` tensors on ``device``.
+    A tensor once returned is not modified in place afterwards (the loop keeps them until
+    the batch is stacked: :class:`StepStack`)."""
 
     num_envs: int
     device: torch.device
@@ -67,41 +70,49 @@ class TensorRollout(Rollout):
     def _reset(self) -> dict[str, torch.Tensor]:
         return self.env.reset_tensors()
 
-    def _buffers(self, like: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        n, steps = self.env.num_envs, self.steps
-        return {
-            k: torch.empty((n, steps, *v.shape[1:]), dtype=v.dtype, device=v.device)
-            for k, v in like.items()
-        }
-
     @torch.no_grad()
     def rollout(self) -> TensorDict:
-        n, steps, device = self.env.num_envs, self.steps, self.env.device
-        root: dict[str, torch.Tensor] = {}
-        nxt: dict[str, torch.Tensor] = {}
-        actions = torch.empty(n, steps, dtype=torch.int64, device=device)
-        log_probs = torch.empty(n, steps, device=device)
-        for t in range(steps):
+        root, nxt = StepStack(time_dim=1), StepStack(time_dim=1)
+        actions, log_probs = [], []
+        for _ in range(self.steps):
             frame = self._frame()
-            if not root:
-                root = self._buffers(frame)
-            for key, value in frame.items():
-                root[key][:, t] = value
+            root.add(frame)
             with torch.inference_mode():
                 logits = self.actor_head(self.encoder(frame["observation"]))
-                action, log_prob = sample_categorical(logits)
-            actions[:, t] = action
-            log_probs[:, t] = log_prob
+                action, log_prob = sample_categorical(logits, race=None)
+            actions.append(action)
+            log_probs.append(log_prob)
             executed = action
             for step in self.tensor_steps:
                 executed = step.act(frame, executed)
             out = self.env.step_tensors(executed)
             for step in self.tensor_steps:
                 step.observe(out)
-            if not nxt:
-                nxt = self._buffers(out)
-            for key, value in out.items():
-                nxt[key][:, t] = value
+            nxt.add(out)
             # the env has already reset the done envs: their fresh observations
             self._current = self.env.reset_tensors(out["done"][:, 0])
-        return assemble_batch(root, nxt, actions, log_probs, device)
+        return assemble_batch(
+            root.stacked(),
+            nxt.stacked(),
+            torch.stack(actions, 1),
+            torch.stack(log_probs, 1),
+            self.env.device,
+        )
+
+
+class StepStack:
+    """A batch's per-step tensors, kept as the env and the policy hand them out and stacked
+    along ``time_dim`` once per batch: one stack per key per batch instead of a slice write
+    per key per step (~13 writes a step in the default loop). It relies on the
+    :class:`TensorEnv` contract: a tensor once returned is never modified in place."""
+
+    def __init__(self, time_dim: int) -> None:
+        self.time_dim = time_dim
+        self._steps: dict[str, list[torch.Tensor]] = {}
+
+    def add(self, tensors: dict[str, torch.Tensor]) -> None:
+        for key, value in tensors.items():
+            self._steps.setdefault(key, []).append(value)
+
+    def stacked(self) -> dict[str, torch.Tensor]:
+        return {key: torch.stack(values, self.time_dim) for key, values in self._steps.items()}
