@@ -1,6 +1,6 @@
 """Where one training iteration's wall time goes, without a profiler's distortion.
 
-    python scripts/time_sections.py [overrides ...]   (e.g. method=infodist)
+    python -m scripts.time_sections [overrides ...]   (e.g. method=infodist)
 
 Builds the trainer for the given overrides, then runs the loop's own ``Trainer.iteration``
 (every hook, batch transform, GAE and the PPO update, exactly what trains) with a clock
@@ -20,10 +20,12 @@ import time
 from collections import defaultdict
 from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
+from pathlib import Path
 from typing import Any
 
 import torch
 
+import infodist
 from infodist.config import compose
 from infodist.loop import trainer as trainer_module
 from infodist.loop.ppo import EpochMinibatches
@@ -138,6 +140,10 @@ def main() -> None:
     whole = totals["collect (all)"] + totals["iteration (all)"]
     n = args.iterations
     frames = cfg.num_envs * cfg.num_steps
+    # which checkout's code ran: a file run (python scripts/time_sections.py) imports the
+    # installed package; run it as ``python -m scripts.time_sections`` from a checkout to time
+    # that checkout (an older commit's worktree, say)
+    print(f"code: {Path(infodist.__file__).parent.parent}")
     print(f"overrides: {' '.join(args.overrides) or '(defaults)'}; {frames} frames per iteration")
     print(f"iteration: {whole / n * 1e3:.1f} ms = {frames * n / whole:,.0f} frames/s")
     print("| section | ms per iteration | share |")

@@ -46,6 +46,10 @@ class ArrayOps(Protocol):
     def constant(self, values: Any, dtype: str) -> Array: ...
     def from_host(self, x: np.ndarray) -> Array: ...
     def index(self, x: torch.Tensor | np.ndarray) -> Array: ...
+    def nonzero(self, mask: Array) -> Array: ...
+    def minimum(self, a: Array, b: Array) -> Array: ...
+    def maximum(self, a: Array, b: Array) -> Array: ...
+    def from_torch(self, x: torch.Tensor) -> Array: ...
     def to_torch(self, x: Array) -> torch.Tensor: ...
 
 
@@ -104,6 +108,15 @@ class NumpyOps:
         if isinstance(x, torch.Tensor):
             return x.cpu().numpy().astype(np.int64, copy=False)
         return np.asarray(x, dtype=np.int64)
+
+    def nonzero(self, mask: np.ndarray) -> np.ndarray:
+        return np.flatnonzero(mask)
+
+    minimum = staticmethod(np.minimum)
+    maximum = staticmethod(np.maximum)
+
+    def from_torch(self, x: torch.Tensor) -> np.ndarray:
+        return x.cpu().numpy()
 
     def to_torch(self, x: np.ndarray) -> torch.Tensor:
         return torch.from_numpy(x)
@@ -174,6 +187,15 @@ class TorchOps:
 
     def index(self, x: torch.Tensor | np.ndarray) -> torch.Tensor:
         return torch.as_tensor(x, device=self.device).long()
+
+    def nonzero(self, mask: torch.Tensor) -> torch.Tensor:
+        return mask.nonzero().view(-1)
+
+    minimum = staticmethod(torch.minimum)
+    maximum = staticmethod(torch.maximum)
+
+    def from_torch(self, x: torch.Tensor) -> torch.Tensor:
+        return x.to(self.device)
 
     def to_torch(self, x: torch.Tensor) -> torch.Tensor:
         return x

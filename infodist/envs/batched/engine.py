@@ -12,7 +12,9 @@ same call from the :class:`~infodist.envs.batched.layouts.LayoutStream`.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
@@ -30,15 +32,29 @@ class StepResult:
     """One batched step: the terminal/next state's observations and the transition's
     ``reward`` (float32), ``terminated`` and ``truncated`` (bool), all ``[N]``-leading,
     ``reset`` (bool ``[N]``): the envs the engine reset after this step, and ``agent_cell``
-    (int64 ``[N]``): the agent's flat padded cell after the step, before any reset."""
+    (int64 ``[N]``): the agent's flat padded cell after the step, before any reset. Torch
+    tensors from :meth:`BatchedEngine.step`, the engine's own arrays from ``step_raw``."""
 
-    observation: torch.Tensor
-    full: torch.Tensor | None
-    reward: torch.Tensor
-    terminated: torch.Tensor
-    truncated: torch.Tensor
-    reset: torch.Tensor
-    agent_cell: torch.Tensor
+    observation: Any
+    full: Any | None
+    reward: Any
+    terminated: Any
+    truncated: Any
+    reset: Any
+    agent_cell: Any
+
+    def map(self, convert: Callable[[Any], Any]) -> StepResult:
+        """The same result with every array passed through ``convert``."""
+        full = None if self.full is None else convert(self.full)
+        return StepResult(
+            convert(self.observation),
+            full,
+            convert(self.reward),
+            convert(self.terminated),
+            convert(self.truncated),
+            convert(self.reset),
+            convert(self.agent_cell),
+        )
 
 
 class BatchedEngine:
@@ -119,11 +135,6 @@ class BatchedEngine:
         x, y = cells // self.height + self.pad, cells % self.height + self.pad
         self.offpath[envs] = self.ops.where(cells >= 0, x * self.stride + y, -1)
 
-    def offpath_cells(self, envs: torch.Tensor) -> torch.Tensor:
-        """The off-path cells of ``envs`` (``[k, W * H]``, -1 padded; see ``Layouts``)."""
-        assert self.offpath is not None, "the layout stream carries no off-path cells"
-        return self._out(self.offpath[self.ops.index(envs)])
-
     def reset(self, envs: torch.Tensor | None = None) -> None:
         """Reset ``envs`` (indices; all when None) to the stream's next layouts, in index order."""
         rows = np.arange(self.num_envs) if envs is None else self.ops.index(envs)
@@ -149,9 +160,10 @@ class BatchedEngine:
     # -- observations -------------------------------------------------------------------------
     def observe(self, envs: torch.Tensor | None = None) -> torch.Tensor:
         """``gen_obs()["image"]`` of ``envs`` (all when None), ``[k, 7, 7, 3]`` uint8."""
-        return self._out(self._observe(None if envs is None else self.ops.index(envs)))
+        return self._out(self.observe_raw(None if envs is None else self.ops.index(envs)))
 
-    def _observe(self, envs: Array | None = None) -> Array:
+    def observe_raw(self, envs: Array | None = None) -> Array:
+        """:meth:`observe` in the engine's own arrays (``envs``: an index array of them)."""
         ops = self.ops
         if envs is None:
             index = self.row_base + self.agent_cell
@@ -162,9 +174,10 @@ class BatchedEngine:
 
     def observe_full(self, envs: torch.Tensor | None = None) -> torch.Tensor:
         """``FullyObsWrapper``'s image of ``envs`` (all when None), ``[k, W, H, 3]`` uint8."""
-        return self._out(self._observe_full(None if envs is None else self.ops.index(envs)))
+        return self._out(self.observe_full_raw(None if envs is None else self.ops.index(envs)))
 
-    def _observe_full(self, envs: Array | None = None) -> Array:
+    def observe_full_raw(self, envs: Array | None = None) -> Array:
+        """:meth:`observe_full` in the engine's own arrays."""
         pad = self.pad
         x, y = self.agent_cell // self.stride - pad, self.agent_cell % self.stride - pad
         grid = self.grid[:, pad : pad + self.width, pad : pad + self.height]
@@ -181,17 +194,21 @@ class BatchedEngine:
         reset to the stream's next layouts (their observations in the result stay the
         terminal ones; :meth:`observe` gives the fresh ones). ``reset_done=False`` leaves
         them in their terminal state (an evaluation that plays one episode per env)."""
-        result = self._advance(self.ops.index(actions), full)
+        return self.step_raw(self.ops.index(actions), full, reset_done).map(self._out)
+
+    def step_raw(self, actions: Array, full: bool = False, reset_done: bool = True) -> StepResult:
+        """:meth:`step` in the engine's own arrays (``actions``: an int64 array of them)."""
+        result = self._advance(actions, full)
         if reset_done:
             done = result.reset
             if bool(done.any()):
-                self.reset(done.nonzero().view(-1))
+                self.reset(self.ops.nonzero(done))
         return result
 
     def advance(self, a: Array, full: bool = False) -> StepResult:
-        """:meth:`step` without the resets: every env's transition under int64 actions
-        ``a`` (the engine's arrays) and the observations of the states it leads to
-        (``reset`` says which envs are done)."""
+        """:meth:`step_raw` without the resets: every env's transition under int64 actions
+        ``a`` and the observations of the states it leads to (``reset`` says which envs are
+        done), in the engine's own arrays."""
         ops = self.ops
         self.step_count += 1
         front = self.agent_cell + self.steps[self.agent_dir]
@@ -243,17 +260,9 @@ class BatchedEngine:
         progress = ops.float64(self.step_count) / self.max_steps
         reward = ops.float32(ops.where(goal, 1 - 0.9 * progress, 0.0))
         truncated = self.step_count >= self.max_steps
-        observation = self._observe()
-        full_image = self._out(self._observe_full()) if full else None
+        observation = self.observe_raw()
+        full_image = self.observe_full_raw() if full else None
         done = terminated | truncated
-        out = self._out
         # a copy of the agent's cell: load() writes the reset envs in place
-        return StepResult(
-            out(observation),
-            full_image,
-            out(reward),
-            out(terminated),
-            out(truncated),
-            out(done),
-            out(ops.copy(self.agent_cell)),
-        )
+        agent_cell = ops.copy(self.agent_cell)
+        return StepResult(observation, full_image, reward, terminated, truncated, done, agent_cell)

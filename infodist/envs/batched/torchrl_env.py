@@ -20,6 +20,7 @@ episode.
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 import torch
@@ -82,14 +83,18 @@ class BatchedMiniGridEnv(EnvBase):
             layouts, num_envs, self.device, compile=compile_step, array_backend=array_backend
         )
         d = self.device
-        self._return = torch.zeros(n, dtype=torch.float32, device=d)
-        self._length = torch.zeros(n, dtype=torch.int64, device=d)
-        self._visits = torch.zeros(n, dtype=torch.int64, device=d)
-        self._visit_cell = torch.full((n,), -1, dtype=torch.int64, device=d)
+        # the episode statistics and the current observations in the engine's own arrays
+        # (numpy on the CPU: a step's bookkeeping is ~30 tiny operations); what leaves the
+        # env is converted (sharing memory) at the end of each call
+        self.ops = ops = self.engine.ops
+        self._return = ops.zeros((n,), "float32")
+        self._length = ops.zeros((n,), "int64")
+        self._visits = ops.zeros((n,), "int64")
+        self._visit_cell = ops.full((n,), -1, "int64")
         self._cell_draws = torch.Generator(device=d)
         self._cell_draws.manual_seed(int(seed))
-        self._fresh = torch.zeros(n, dtype=torch.bool, device=d)  # reset by the last step
-        self._current: dict[str, torch.Tensor] = {}
+        self._fresh = ops.zeros((n,), "bool")  # reset by the last step
+        self._current: dict[str, Any] = {}
         grid_shape = (self.engine.width, self.engine.height, 3)
         obs_shape = grid_shape if full_obs else (7, 7, 3)
         shape = (n,)
@@ -147,68 +152,78 @@ class BatchedMiniGridEnv(EnvBase):
         keys = (*keys, OFFPATH_VISITS_KEY) if self.offpath_visits else keys
         return (*keys, FULL_GRID_KEY) if self.full_grid else keys
 
-    def _observations(self, envs: torch.Tensor | None, full: torch.Tensor | None = None):
+    def _observations(self, envs: Any | None, full: Any | None = None) -> dict[str, Any]:
         """The observation entries of ``envs`` (all when None) in the engine's current state
-        (``full``: their full grid if already computed)."""
+        (``full``: their full grid if already computed), in the engine's arrays."""
+        engine = self.engine
         if self.full_obs or self.full_grid:
-            full = self.engine.observe_full(envs) if full is None else full
-        out = {"observation": full if self.full_obs else self.engine.observe(envs)}
+            full = engine.observe_full_raw(envs) if full is None else full
+        out = {"observation": full if self.full_obs else engine.observe_raw(envs)}
         if self.full_grid:
             out[FULL_GRID_KEY] = full
         return out
 
-    def _stats(self, success: torch.Tensor) -> dict[str, torch.Tensor]:
+    def _stats(self, success: Any) -> dict[str, Any]:
+        copy = self.ops.copy
         stats = {
             "success": success[:, None],
-            "episode_return": self._return[:, None].clone(),
-            "episode_length": self._length[:, None].clone(),
+            "episode_return": copy(self._return[:, None]),
+            "episode_length": copy(self._length[:, None]),
         }
         if self.offpath_visits:
-            stats[OFFPATH_VISITS_KEY] = self._visits[:, None].clone()
+            stats[OFFPATH_VISITS_KEY] = copy(self._visits[:, None])
         return stats
 
-    def _draw_visit_cells(self, envs: torch.Tensor) -> None:
-        """A new episode in ``envs``: one of its layout's off-path cells each, uniformly (-1
-        where the layout has none), and no visits yet."""
+    def _draw_visit_cells(self, envs: Any) -> None:
+        """A new episode in ``envs`` (an index array of the engine's): one of its layout's
+        off-path cells each, uniformly (-1 where the layout has none), and no visits yet."""
         if not self.offpath_visits:
             return
-        cells = self.engine.offpath_cells(envs)
+        ops = self.ops
+        cells = self.engine.offpath[envs]
         count = (cells >= 0).sum(1)
-        u = torch.rand(len(envs), generator=self._cell_draws, device=self.device)
-        pick = (u * count).long().clamp(max=(count - 1).clamp(min=0))
-        chosen = cells.gather(1, pick[:, None]).squeeze(1)
-        self._visit_cell[envs] = torch.where(count > 0, chosen, -1)
+        u = ops.from_torch(torch.rand(len(envs), generator=self._cell_draws, device=self.device))
+        # float32 products and the clamp as torch computes them, on either backend
+        pick = ops.minimum(ops.int64(u * ops.float32(count)), ops.maximum(count - 1, 0))
+        chosen = cells[ops.arange(len(envs)), pick]
+        self._visit_cell[envs] = ops.where(count > 0, chosen, -1)
         self._visits[envs] = 0
+
+    def _handed_out(self, arrays: dict[str, Any]) -> dict[str, torch.Tensor]:
+        """The engine arrays as torch tensors on the device (numpy's share their memory: the
+        env never writes into an array once handed out)."""
+        to_torch = self.ops.to_torch
+        return {key: to_torch(value) for key, value in arrays.items()}
 
     def reset_tensors(self, mask: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """Reset all envs, or those where ``mask`` holds (see the module's note on resets);
         returns the observation entries of every env, ``[N, ...]`` tensors on the device."""
+        ops = self.ops
         if mask is None or not self._current:
             self.engine.reset()
-            self._fresh.zero_()
-            self._return.zero_()
-            self._length.zero_()
-            self._draw_visit_cells(torch.arange(self.num_envs, device=self.device))
-            none = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+            self._fresh[:] = False
+            self._return[:] = 0
+            self._length[:] = 0
+            self._draw_visit_cells(ops.arange(self.num_envs))
+            none = ops.zeros((self.num_envs,), "bool")
             self._current = {**self._observations(None), **self._stats(none)}
-            return dict(self._current)
-        mask = torch.as_tensor(mask, device=self.device).reshape(self.num_envs).bool()
-        stale = (mask & ~self._fresh).nonzero().view(-1)
-        self._fresh.logical_and_(~mask)
+            return self._handed_out(self._current)
+        mask = ops.from_torch(torch.as_tensor(mask, dtype=torch.bool)).reshape(self.num_envs)
+        fresh = self._fresh  # (an augmented assignment to an attribute goes through
+        stale = ops.nonzero(mask & ~fresh)  # EnvBase.__setattr__: a few per cent of a step)
+        fresh &= ~mask
         if len(stale):
             self.engine.reset(stale)
             self._current = self._with_fresh_episodes(self._current, stale)
-        return dict(self._current)
+        return self._handed_out(self._current)
 
-    def _with_fresh_episodes(
-        self, current: dict[str, torch.Tensor], envs: torch.Tensor
-    ) -> dict[str, torch.Tensor]:
+    def _with_fresh_episodes(self, current: dict[str, Any], envs: Any) -> dict[str, Any]:
         """``current`` with ``envs`` (just reset in the engine) at the start of an episode:
         their fresh observations, statistics zeroed (a copy; ``current`` is handed out)."""
         self._return[envs] = 0.0
         self._length[envs] = 0
         self._draw_visit_cells(envs)
-        current = {key: value.clone() for key, value in current.items()}
+        current = {key: self.ops.copy(value) for key, value in current.items()}
         for key, value in self._observations(envs).items():
             current[key][envs] = value
         current["success"][envs] = False
@@ -221,14 +236,15 @@ class BatchedMiniGridEnv(EnvBase):
     def step_tensors(self, actions: torch.Tensor) -> dict[str, torch.Tensor]:
         """Step every env; returns the ``next`` entries (observation, statistics, reward and
         ``[N, 1]`` flags). Envs that are done are reset at once (module note)."""
-        engine = self.engine
-        result = engine.step(actions, full=self.full_obs or self.full_grid)
-        # in-place methods, not ``+=``: an augmented assignment re-sets the attribute through
+        ops, engine = self.ops, self.engine
+        result = engine.step_raw(ops.index(actions), full=self.full_obs or self.full_grid)
+        # in place through locals: ``self._x += ...`` would re-set the attribute through
         # EnvBase.__setattr__, a few per cent of a step at 16 envs
-        self._return.add_(result.reward)
-        self._length.add_(1)
+        returns, lengths, visits = self._return, self._length, self._visits
+        returns += result.reward
+        lengths += 1
         if self.offpath_visits:
-            self._visits.add_(result.agent_cell == self._visit_cell)
+            visits += result.agent_cell == self._visit_cell
         success = result.terminated & (result.reward > 0)
         view = result.full if self.full_obs else result.observation
         out = {"observation": view, **self._stats(success)}
@@ -240,11 +256,11 @@ class BatchedMiniGridEnv(EnvBase):
         out["truncated"] = result.truncated[:, None]
         out["done"] = done[:, None]
         current = {key: out[key] for key in self.observation_keys}
-        self._fresh.copy_(done)
+        self._fresh[:] = done
         if bool(done.any()):
-            current = self._with_fresh_episodes(current, done.nonzero().view(-1))
+            current = self._with_fresh_episodes(current, ops.nonzero(done))
         self._current = current
-        return out
+        return self._handed_out(out)
 
     # -- numpy API (MiniGridVecEnv.reset_arrays / step_arrays) ---------------------------------
     def reset_arrays(self, mask: np.ndarray | None = None) -> dict[str, np.ndarray]:
