@@ -1,13 +1,18 @@
-"""The batched MiniGrid engine: N envs' grids as integer tensors, stepped with tensor ops.
+"""The batched MiniGrid engine: N envs' grids as integer arrays, stepped with array ops.
 
-State (on ``device``): ``grid`` ``[N, W + 2p, H + 2p, 3]`` uint8, minigrid's encoding indexed
-``[env, x, y]`` as ``Grid.encode()``, padded with ``p = view - 1`` grey walls; ``contents``
-the same shape, what each box holds (type 0: nothing); the agent's flat cell (``x * stride +
-y`` in the padded grid), direction, carried object (and a carried box's contents) and step
-count. :meth:`BatchedEngine.step` applies ``MiniGridEnv.step`` to every env at once: only the
-cell in front of the agent can change, so one gather reads it, a few ``where``s compute its new
-code and the agent's, and one scatter writes it back. Envs whose episode ended are reset in the
-same call from the :class:`~infodist.envs.batched.layouts.LayoutStream`.
+The arrays are numpy's on the CPU and torch's on other devices (or when the step is
+compiled): the code is written once against :mod:`infodist.envs.batched.arrays`, and what
+the engine returns is always a torch tensor.
+
+State (on ``device``): ``grid`` ``[N, W + 2p, H + 2p, 3]`` uint8, minigrid's encoding
+indexed ``[env, x, y]`` as ``Grid.encode()``, padded with ``p = view - 1`` grey walls;
+``contents`` the same shape, what each box holds (type 0: nothing); the agent's flat cell
+(``x * stride + y`` in the padded grid), direction, carried object (and a carried box's
+contents) and step count. :meth:`BatchedEngine.step` applies ``MiniGridEnv.step`` to every
+env at once: only the cell in front of the agent can change, so one gather reads it, a few
+``where``s compute its new code and the agent's, and one scatter writes it back. Envs whose
+episode ended are reset in the same call from the
+:class:`~infodist.envs.batched.layouts.LayoutStream`.
 """
 
 from __future__ import annotations
