@@ -209,8 +209,10 @@ class BatchedMiniGridEnv(EnvBase):
             self._current = {**self._observations(None), **self._stats(none)}
             return self._handed_out(self._current)
         mask = ops.from_torch(torch.as_tensor(mask, dtype=torch.bool)).reshape(self.num_envs)
-        fresh = self._fresh  # (an augmented assignment to an attribute goes through
-        stale = ops.nonzero(mask & ~fresh)  # EnvBase.__setattr__: a few per cent of a step)
+        # in place through a local: ``self._fresh &= ...`` would re-set the attribute
+        # through EnvBase.__setattr__
+        fresh = self._fresh
+        stale = ops.nonzero(mask & ~fresh)
         fresh &= ~mask
         if len(stale):
             self.engine.reset(stale)
