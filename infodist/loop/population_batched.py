@@ -59,8 +59,8 @@ class BatchedPopulationRollout:
         self, encoder, actor_head, streams: Sequence[TorchStream], num_actions: int
     ) -> list[TensorDict]:
         device = self.env.device
-        root, nxt = StepStack(time_dim=2), StepStack(time_dim=2)  # [K, N, steps, ...]
-        actions, log_probs = [], []
+        # [K, N, steps, ...]
+        root, nxt, drawn = StepStack(time_dim=2), StepStack(time_dim=2), StepStack(time_dim=2)
         race = torch.empty(self.k, self.n, num_actions, device=device)
         for _ in range(self.steps):
             current = self._by_run(self._current)
@@ -71,19 +71,17 @@ class BatchedPopulationRollout:
             with torch.inference_mode():
                 logits = actor_head(encoder(current["observation"]))
                 action, log_prob = sample_categorical(logits, race)
-            actions.append(action)
-            log_probs.append(log_prob)
+            drawn.add({"action": action, "log_prob": log_prob})
             out = self.env.step_tensors(action.reshape(-1))
             nxt.add(self._by_run(out))
             self._current = self.env.reset_tensors(out["done"][:, 0])
-        roots, nexts = root.stacked(), nxt.stacked()
-        all_actions, all_log_probs = torch.stack(actions, 2), torch.stack(log_probs, 2)
+        roots, nexts, policy = root.stacked(), nxt.stacked(), drawn.stacked()
         return [
             assemble_batch(
                 {key: value[k] for key, value in roots.items()},
                 {key: value[k] for key, value in nexts.items()},
-                all_actions[k],
-                all_log_probs[k],
+                policy["action"][k],
+                policy["log_prob"][k],
                 device,
             )
             for k in range(self.k)

@@ -72,16 +72,14 @@ class TensorRollout(Rollout):
 
     @torch.no_grad()
     def rollout(self) -> TensorDict:
-        root, nxt = StepStack(time_dim=1), StepStack(time_dim=1)
-        actions, log_probs = [], []
+        root, nxt, drawn = StepStack(time_dim=1), StepStack(time_dim=1), StepStack(time_dim=1)
         for _ in range(self.steps):
             frame = self._frame()
             root.add(frame)
             with torch.inference_mode():
                 logits = self.actor_head(self.encoder(frame["observation"]))
-                action, log_prob = sample_categorical(logits, race=None)
-            actions.append(action)
-            log_probs.append(log_prob)
+                action, log_prob = sample_categorical(logits)
+            drawn.add({"action": action, "log_prob": log_prob})
             executed = action
             for step in self.tensor_steps:
                 executed = step.act(frame, executed)
@@ -91,12 +89,9 @@ class TensorRollout(Rollout):
             nxt.add(out)
             # the env has already reset the done envs: their fresh observations
             self._current = self.env.reset_tensors(out["done"][:, 0])
+        policy = drawn.stacked()
         return assemble_batch(
-            root.stacked(),
-            nxt.stacked(),
-            torch.stack(actions, 1),
-            torch.stack(log_probs, 1),
-            self.env.device,
+            root.stacked(), nxt.stacked(), policy["action"], policy["log_prob"], self.env.device
         )
 
 
