@@ -7,12 +7,17 @@ import time
 import gymnasium as gym
 import numpy as np
 import pytest
+from minigrid.core.world_object import Wall
 
 from infodist.envs import ENV_NAMES, make_env
 from infodist.envs.layout import interior_cells
 from infodist.envs.oracle import (
     NoPlanError,
+    _build_problem,
+    _relaxed_start_route,
+    _route_cost,
     first_room_cells,
+    plan_exists,
     shortest_actions,
     shortest_path_cells,
 )
@@ -203,3 +208,45 @@ def test_oracle_is_fast() -> None:
             shortest_actions(env)
             elapsed += time.perf_counter() - start
         assert elapsed / 20 < 0.02, f"{name}: {elapsed / 20 * 1e3:.1f} ms per plan"
+
+
+@pytest.mark.parametrize("name", ENV_NAMES)
+def test_plan_exists_is_the_search_within_a_bound(name: str) -> None:
+    """The layouts' solvability check: its shortcuts (bounds from a route of cells) decide
+    exactly as the search does, on either side of the optimum and far above it."""
+    env = make_env(name)
+    for seed in SEEDS:
+        env.reset(seed=seed)
+        length = len(shortest_actions(env))
+        for max_steps in (length - 2, length - 1, length, length + 1, length + 4, 3 * length):
+            assert plan_exists(env, max_steps) == (max_steps >= length), (seed, max_steps)
+
+
+def test_plan_exists_without_a_route_to_the_goal() -> None:
+    env = make_env("multiroom_n2")
+    env.reset(seed=0)
+    u = env.unwrapped
+    for room in u.rooms[1:]:
+        u.grid.set(*room.entryDoorPos, Wall())
+    assert not plan_exists(env, 1000)
+    with pytest.raises(NoPlanError):
+        shortest_actions(env)
+
+
+@pytest.mark.parametrize("name", ["multiroom_n2", "multiroom_n3", "multiroom_lava"])
+def test_the_route_of_cells_brackets_the_optimum(name: str) -> None:
+    """The two bounds themselves: the route's cell count is at most the optimum, and walking
+    it (turns and door toggles counted) is at least the optimum; with one door opened, the
+    walk is one toggle cheaper where the route passes that door."""
+    env = make_env(name)
+    for seed in SEEDS:
+        env.reset(seed=seed)
+        length = len(shortest_actions(env))
+        problem = _build_problem(env)
+        route = _relaxed_start_route(problem)
+        assert route is not None and route[0] == problem.start[0] and route[-1] == problem.goal
+        assert len(route) - 1 <= length <= _route_cost(problem, route)
+        door = env.unwrapped.grid.get(*env.unwrapped.rooms[1].entryDoorPos)
+        door.is_open = True
+        opened = _build_problem(env)
+        assert _route_cost(opened, route) == _route_cost(problem, route) - 1

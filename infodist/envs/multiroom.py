@@ -19,7 +19,7 @@ from minigrid.core.world_object import Door
 from minigrid.envs.multiroom import MultiRoomEnv
 
 from infodist.envs.fast_obs import GridCodes
-from infodist.envs.oracle import NoPlanError, shortest_actions
+from infodist.envs.oracle import plan_exists
 
 STEPS_PER_ROOM = 20
 GRID_SIZE = 13
@@ -32,7 +32,7 @@ class MultiRoomTask(MultiRoomEnv):
 
     #: False for an env that only draws layouts (``infodist.envs.batched.layouts``): reset's
     #: observation is never read there, so ``gen_obs`` skips the encoding and the view
-    #: (10-16% of a layout's CPU: ``scripts/bench_layouts.py``) and returns no image.
+    #: (10-16% of a layout's CPU: ``python -m scripts.bench_layouts``) and returns no image.
     observe: bool = True
 
     def __init__(self, rooms: int = 2, fast_obs: bool = True, **kwargs: Any) -> None:
@@ -93,11 +93,7 @@ class MultiRoomTask(MultiRoomEnv):
         return True
 
     def _solvable(self) -> bool:
-        try:
-            shortest_actions(self, max_steps=self.max_steps)
-        except NoPlanError:
-            return False
-        return True
+        return plan_exists(self, self.max_steps)
 
     def door(self, room: int) -> Door:
         """The entry door of ``room`` (>= 1), i.e. the exit door of room ``room - 1``."""

@@ -24,6 +24,7 @@ __all__ = [
     "NoPlanError",
     "first_room_cells",
     "off_path_cells",
+    "plan_exists",
     "shortest_actions",
     "shortest_path_cells",
 ]
@@ -143,6 +144,49 @@ def _relaxed_distances(problem: _Problem) -> list[int]:
     return dist
 
 
+def _relaxed_start_route(problem: _Problem) -> list[int] | None:
+    """A shortest route of cells from the start to the goal, ignoring directions, with every
+    door passable and no objects (lava impassable): breadth-first from the start's cell,
+    stopping at the goal. ``None`` where the goal cannot be reached."""
+    kinds, deltas, goal = problem.kinds, problem.deltas, problem.goal
+    size = len(kinds)
+    start = problem.start[0]
+    parent = {start: start}
+    queue: deque[int] = deque([start])
+    while queue:
+        cell = queue.popleft()
+        for delta in deltas:
+            nxt = cell + delta
+            if nxt in parent or not 0 <= nxt < size:
+                continue
+            if nxt == goal:
+                route = [goal, cell]
+                while route[-1] != start:
+                    route.append(parent[route[-1]])
+                route.reverse()
+                return route
+            if kinds[nxt] in (FREE, FLOOR, DOOR):
+                parent[nxt] = cell
+                queue.append(nxt)
+    return None
+
+
+def _route_cost(problem: _Problem, route: list[int]) -> int:
+    """The steps of walking ``route`` from the start's direction: one per cell entered, one per
+    quarter turn (the cheaper way round), and one toggle per closed door on the way."""
+    deltas, doors = problem.deltas, problem.start[2]
+    cost, facing = 0, problem.start[1]
+    for here, nxt in zip(route, route[1:], strict=False):
+        heading = deltas.index(nxt - here)
+        turn = (heading - facing) % 4
+        cost += min(turn, 4 - turn) + 1
+        facing = heading
+        door = problem.door_of.get(nxt, -1)
+        if door >= 0 and doors[door] == CLOSED:
+            cost += 1
+    return cost
+
+
 def _successors(problem: _Problem, state: State) -> list[tuple[int, State]]:
     """The transitions of ``MiniGridEnv.step`` that change the state (no-ops are dropped)."""
     cell, d, doors, locs = state
@@ -243,6 +287,35 @@ def shortest_actions(env: Any, max_steps: int | None = None) -> list[int]:
     most that many steps exists (the search prunes beyond it, so this is also the cheap check).
     """
     return [action for action, _ in _search(_build_problem(env), max_steps)]
+
+
+def plan_exists(env: Any, max_steps: int) -> bool:
+    """Whether a plan of at most ``max_steps`` steps exists: exactly when
+    ``shortest_actions(env, max_steps)`` returns one, and cheaper (a layout's solvability
+    check is a third of its generation).
+
+    Where the layout holds no movable object and no locked door (M1, n3, the lava tasks), two
+    bounds from one breadth-first search over cells settle most layouts without the search
+    over states. Every plan enters at least as many cells as a shortest route of cells to the
+    goal (doors passable, lava avoided), so a route longer than ``max_steps`` means no plan;
+    and walking that route (turning where it turns, opening each closed door on it) is a plan,
+    so its cost within ``max_steps`` proves one. Otherwise the A* search decides.
+    """
+    try:
+        problem = _build_problem(env)
+    except NoPlanError:
+        return False
+    if not problem.obj_types and LOCKED not in problem.start[2]:
+        route = _relaxed_start_route(problem)
+        if route is None or len(route) - 1 > max_steps:
+            return False
+        if _route_cost(problem, route) <= max_steps:
+            return True
+    try:
+        _search(problem, max_steps)
+    except NoPlanError:
+        return False
+    return True
 
 
 def shortest_path_cells(env: Any) -> list[tuple[int, int]]:
