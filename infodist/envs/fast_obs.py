@@ -11,6 +11,7 @@ each row's (seen, transparent) bits.
 from __future__ import annotations
 
 from functools import lru_cache
+from itertools import chain
 from typing import Any
 
 import gymnasium as gym
@@ -55,9 +56,11 @@ def visibility_tables(size: int) -> tuple[list[int], list[int], np.ndarray]:
 
 def encode_grid(grid: Grid) -> np.ndarray:
     """``grid.encode()`` (no visibility mask) in one pass over the cell list instead of a
-    bounds-checked ``get`` per cell: the same array, about a third of the time."""
-    codes = [_EMPTY if obj is None else obj.encode() for obj in grid.grid]
-    flat = np.array(codes, dtype=np.uint8).reshape(grid.height, grid.width, 3)
+    bounds-checked ``get`` per cell: the same array, about a third of the time. The codes
+    stream into ``np.fromiter`` (a list of tuples through ``np.array`` costs half again)."""
+    codes = chain.from_iterable(_EMPTY if obj is None else obj.encode() for obj in grid.grid)
+    flat = np.fromiter(codes, dtype=np.uint8, count=3 * len(grid.grid))
+    flat = flat.reshape(grid.height, grid.width, 3)
     return np.ascontiguousarray(flat.transpose(1, 0, 2))  # minigrid's [x, y] order
 
 
