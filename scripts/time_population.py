@@ -6,7 +6,9 @@ Trains K default runs (seeds 0..K-1) for FRAMES frames each as one population
 (``infodist.loop.population``) with wall-clock timers around its collection, update and
 sync, the vector envs' step and reset (and, on the batched engine, the layout generation
 inside them), the stacked encoder and the loss forward; prints
-milliseconds per population iteration (K x 2,048 frames).
+milliseconds per population iteration (K x 2,048 frames), and the code it ran (``code:``):
+run as a file, it imports the *installed* package, so to time another checkout put that
+checkout first on the path (``PYTHONPATH=DIR:DIR/scripts``).
 """
 
 from __future__ import annotations
@@ -15,10 +17,12 @@ import sys
 import tempfile
 import time
 from collections import defaultdict
+from pathlib import Path
 from typing import Any
 
 from time_sections import timed  # scripts/ is on the path when run as a script
 
+import infodist
 from infodist.config import compose
 from infodist.envs.batched import layouts
 from infodist.envs.batched.torchrl_env import BatchedMiniGridEnv
@@ -64,6 +68,7 @@ def main(size: int, frames: int, env: str, extra: list[str]) -> None:
     population.train()
     total = time.perf_counter() - start
     iterations = frames // (cfgs[0].num_envs * cfgs[0].num_steps)
+    print(f"code: {Path(infodist.__file__).parent.parent}")
     print(f"K={size} on {env}: {size * frames / total:,.0f} frames/s in all")
     print("| section | ms per population iteration |")
     print("|---|---:|")
