@@ -11,10 +11,11 @@ them in order: the first full reset gives env ``i`` layout ``i``; every later re
 auto-reset inside ``step`` or an explicit one) gives the reset envs, in increasing env index,
 the next layouts. So a run is deterministic given its seed and actions.
 
-**Cost.** A reset of the gym env takes 0.7-2 ms (minigrid's generator and the exact oracle's
-solvability check, docs/benchmarks.md), far more than a batched step per env; with
-``workers > 0`` chunks of layouts are generated ahead of time in worker processes, in stream
-order, so generation leaves the step path (and the stepping core).
+**Cost.** A layout takes 0.3-1 ms of CPU per task (minigrid's generator and the solvability
+check, ``oracle.plan_exists``; ``python -m scripts.bench_layouts``, docs/benchmarks.md), far
+more than a batched step per env; with ``workers > 0`` chunks of layouts are generated ahead
+of time in worker processes, in stream order, so generation leaves the step path (and the
+stepping core).
 """
 
 from __future__ import annotations
