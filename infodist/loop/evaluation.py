@@ -81,10 +81,12 @@ def evaluate_greedy(
     }
 
 
-@functools.lru_cache(maxsize=8)
+@functools.lru_cache(maxsize=32)
 def evaluation_layouts(env_name: str, seed: int, episodes: int) -> Layouts:
     """The layouts ``evaluate_greedy`` resets its envs to (``episode_seeds``), drawn once per
-    run: every periodic evaluation of a run plays the same layouts."""
+    run: every periodic evaluation of a run plays the same layouts. Room for every run of a
+    population of up to 32 (200 layouts are ~0.2 MB; a population evaluates its runs in turn,
+    so a smaller cache than its size would redraw every run's layouts at every evaluation)."""
     return generate_seeds(layout_env(env_name), episode_seeds(seed, episodes))
 
 
