@@ -16,7 +16,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig
 
 from infodist.errors import ConfigError
-from infodist.loop.ppo import PPOConfig
+from infodist.loop.ppo_config import PPOConfig
 from infodist.runs.files import SOURCE_ENV
 
 

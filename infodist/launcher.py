@@ -8,6 +8,12 @@ populations of up to ``size`` runs, trained by ``infodist.loop.population`` in `
 worker processes; any other run trains alone in a worker. Results land in the jobs' own
 run dirs, resuming works per run, and a sweep can switch launchers between sittings.
 
+This process never imports torch for a sweep whose jobs need no stage trained: it composes
+and plans while the workers' fork server imports torch on another core, and asks a worker
+whether each run can join a population (the answer is read off loss factories and hooks,
+which import torch). A job whose planning trains a stage (a source, a teacher) imports torch
+here when it does.
+
     python -m infodist.train -m +sweep=study hydra/launcher=population \\
         hydra.launcher.size=8 hydra.launcher.n_jobs=2
 """
@@ -36,9 +42,7 @@ from hydra.types import HydraContext, TaskFunction
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from infodist.errors import ConfigError, InfodistError
-from infodist.loop.checkpoint import load_checkpoint, read_meta
-from infodist.loop.population import not_poolable
-from infodist.runs.files import CHECKPOINT_NAME, SUMMARY_NAME
+from infodist.runs.files import CHECKPOINT_NAME, SUMMARY_NAME, read_meta
 from infodist.worker_server import start_worker_server
 
 log = logging.getLogger(__name__)
@@ -76,7 +80,11 @@ def progress(cfg: DictConfig) -> int | None:
     checkpoint = run_dir / CHECKPOINT_NAME
     if not checkpoint.exists():
         return 0
-    state = read_meta(checkpoint) or load_checkpoint(checkpoint)
+    state = read_meta(checkpoint)
+    if state is None:
+        from infodist.loop.checkpoint import load_checkpoint
+
+        state = load_checkpoint(checkpoint)
     if state.get("frames", 0) >= cfg.total_frames and (run_dir / SUMMARY_NAME).exists():
         return None
     return int(state.get("updates", 0))
@@ -105,17 +113,37 @@ def spread(groups: list[list[Planned]], workers: int) -> list[list[Planned]]:
     return groups
 
 
-def group_runs(planned: Sequence[Planned], size: int, workers: int = 1) -> list[list[Planned]]:
+def not_poolable(cfg: DictConfig) -> str | None:
+    """``infodist.loop.population.not_poolable``, imported when asked: it imports the loss
+    factories and hooks whose ``poolable`` flags it reads, and they import torch."""
+    from infodist.loop.population import not_poolable as reason
+
+    return reason(cfg)
+
+
+def poolability(cfgs: Sequence[DictConfig]) -> list[str | None]:
+    """(In a worker process, which has torch imported.) :func:`not_poolable` of each."""
+    return [not_poolable(cfg) for cfg in cfgs]
+
+
+def group_runs(
+    planned: Sequence[Planned],
+    size: int,
+    workers: int = 1,
+    reasons: Sequence[str | None] | None = None,
+) -> list[list[Planned]]:
     """Consecutive runs (the sweep's order) that can share every op, ``size`` at most per
     group, spread over ``workers``; finished runs are left out, runs that cannot be pooled
-    are groups of one."""
+    are groups of one. ``reasons``: each run's :func:`not_poolable`, where it was asked
+    elsewhere (default: asked here)."""
+    if reasons is None:
+        reasons = poolability([run.cfg for run in planned])
     groups: list[list[Planned]] = []
     last_key = None
-    for run in planned:
+    for run, reason in zip(planned, reasons, strict=True):
         at = progress(run.cfg)
         if at is None:
             continue
-        reason = not_poolable(run.cfg)
         key = None if reason else (population_key(run.cfg), at)
         if key is not None and key == last_key and len(groups[-1]) < size:
             groups[-1].append(run)
@@ -189,18 +217,23 @@ class PopulationLauncher(Launcher):
             elif job is not None:
                 ret.return_value = job.result
         configure_log(self.config.hydra.hydra_logging, self.config.hydra.verbose)
-        groups = group_runs(planned, self.size, self.n_jobs)
-        log.info(
-            f"{len(planned)} runs to train or resume: {len(groups)} groups "
-            f"(sizes {[len(g) for g in groups]}) on {self.n_jobs} workers"
-        )
-        grouped = {run.index for group in groups for run in group}
-        for run in planned:
-            if run.index not in grouped:  # finished earlier: report it as a solo job would
-                summary = json.loads((Path(run.cfg.run_dir) / SUMMARY_NAME).read_text())
-                returns[run.index].return_value = summary.get("final_success")
-                print(summary_line(summary), flush=True)
         with ProcessPoolExecutor(self.n_jobs, mp_context=context) as pool:
+            # Whether a run can join a population is read off its loss factory and hooks,
+            # which import torch: a worker (forked ready from the server) reads them, so
+            # this process plans a sweep without importing torch, while the server does.
+            cfgs = [run.cfg for run in planned]
+            reasons = pool.submit(poolability, cfgs).result() if cfgs else []
+            groups = group_runs(planned, self.size, self.n_jobs, reasons)
+            log.info(
+                f"{len(planned)} runs to train or resume: {len(groups)} groups "
+                f"(sizes {[len(g) for g in groups]}) on {self.n_jobs} workers"
+            )
+            grouped = {run.index for group in groups for run in group}
+            for run in planned:
+                if run.index not in grouped:  # finished earlier: report it as a solo job would
+                    summary = json.loads((Path(run.cfg.run_dir) / SUMMARY_NAME).read_text())
+                    returns[run.index].return_value = summary.get("final_success")
+                    print(summary_line(summary), flush=True)
             futures = {
                 pool.submit(
                     train_group, [r.cfg for r in group], [r.summary_extra for r in group]

@@ -4,8 +4,9 @@ A sweep worker needs torch, TorchRL and the trainer imported before it can build
 ~4-5 s of imports on this project's 2-core machine. Spawned, every worker pays them after the
 launcher has planned the jobs. A fork server imports ``WORKER_MODULES`` once and every worker
 forks from it ready to build. ``python -m infodist.train -m hydra/launcher=population ...``
-starts it first thing, before this process's own imports, so the two import on two cores at
-once; otherwise the launcher starts it before planning. The server is a fresh process that
+starts it first thing, so it imports on one core while the launcher (which imports no torch
+itself: ``infodist.launcher``) composes and plans the jobs on the other; otherwise the
+launcher starts it before planning. The server is a fresh process that
 only imported modules, so a worker inherits no thread, RNG or logging state of the
 launcher's, as with spawn.
 """

@@ -195,7 +195,7 @@ def test_transfer_initial_weights_are_the_best_sources_checkpoint(make_cfg, tmp_
             super().__init__(cfg, **kwargs)
             initial.update({k: v.clone() for k, v in self.model.state_dict().items()})
 
-    monkeypatch.setattr(curriculum, "Trainer", Recording)
+    monkeypatch.setattr("infodist.loop.trainer.Trainer", Recording)  # run_curriculum's
     cfg = make_cfg("env=multiroom_ball", f"cache_dir={tmp_path / 'cache'}", *CURRICULUM)
     summary = run_curriculum(cfg)
     assert summary["source_seed"] == 1 and summary["source_run"] == str(runs[1])

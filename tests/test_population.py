@@ -5,6 +5,9 @@ run, and a sweep through ``hydra/launcher=population`` gives what ``basic`` give
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_all_start_methods
 
@@ -315,3 +318,41 @@ def test_only_a_population_multirun_starts_the_fork_server_early():
     assert population_sweep(["--multirun", "seed=0,1", "hydra/launcher=population"])
     assert not population_sweep(["hydra/launcher=population"])  # a single job
     assert not population_sweep(["-m", "seed=0,1"])  # the basic launcher
+
+
+def test_a_population_sweep_trains_and_its_launcher_never_imports_torch(tmp_path):
+    """The launcher's process plans every job (composes, stage cache, grouping) while the
+    workers' server imports torch on the other core; if it imported torch itself, the two
+    imports would come one after the other, before any run starts. Poolability, read off
+    loss factories and hooks that import torch, is asked of a worker."""
+    sweep = tmp_path / "sweep"
+    argv = [
+        "infodist.train",
+        "-m",
+        "hydra/launcher=population",
+        "method=sparse,capacity",  # capacity has its own loss: a group of one each
+        "seed=0,1,2",
+        *TINY,
+        f"cache_dir={tmp_path / 'cache'}",
+        f"hydra.sweep.dir={sweep}",
+    ]
+    script = (
+        "import runpy, sys\n"
+        f"sys.argv = {argv!r}\n"
+        "try:\n"
+        "    runpy.run_module('infodist.train', run_name='__main__', alter_sys=True)\n"
+        "except SystemExit as exit:\n"
+        "    assert not exit.code, exit.code\n"
+        "heavy = sorted(m for m in sys.modules if m.split('.')[0] in "
+        "('torch', 'tensordict', 'torchrl'))\n"
+        "print('launcher imported:', heavy[:3])\n"
+    )
+    env = {**os.environ, "WANDB_MODE": "disabled", "HYDRA_FULL_ERROR": "1"}
+    done = subprocess.run(
+        [sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "launcher imported: []" in done.stdout, done.stdout[-2000:]
+    assert "4 groups (sizes [3, 1, 1, 1])" in done.stdout + done.stderr
+    summaries = sorted(sweep.rglob("summary.json"))
+    assert len(summaries) == 6 and done.stdout.count("summary: ") == 6

@@ -113,7 +113,7 @@ def test_the_stage_cache_tells_a_finished_stage_from_the_record_alone(
     def no_load(path):
         raise AssertionError(f"loaded {path}")
 
-    monkeypatch.setattr(cache, "load_checkpoint", no_load)
+    monkeypatch.setattr("infodist.loop.checkpoint.load_checkpoint", no_load)  # the cache's
     assert cache.finished_stage(run_dir, cfg)
     longer = make_cfg("env=multiroom_n1", "total_frames=512")
     assert not cache.finished_stage(run_dir, longer)  # the record's frames fall short

@@ -26,8 +26,13 @@ from omegaconf import DictConfig, OmegaConf
 
 from infodist.errors import CheckpointError
 from infodist.loop.hooks import RunProgress
-from infodist.runs.files import CHECKPOINT_META_NAME, atomic_write, atomic_write_text
-from infodist.runs.keys import resume_comparable
+from infodist.runs.files import (
+    CHECKPOINT_META_NAME,
+    atomic_write,
+    atomic_write_text,
+    read_meta,  # noqa: F401 (its home before it needed no torch)
+)
+from infodist.runs.keys import comparable_config
 
 
 class RunParts(Protocol):
@@ -102,12 +107,6 @@ def preserved_rng() -> Iterator[None]:
 RESUME_STATE_KEYS = ("model", "loss", "optimizer", "hooks", "frames", "updates", "rng")
 
 
-def comparable_config(cfg: DictConfig | dict) -> dict[str, Any]:
-    """The part of a config that must match for a resume to continue the same run."""
-    container = cfg if isinstance(cfg, dict) else OmegaConf.to_container(cfg, resolve=True)
-    return resume_comparable(container)
-
-
 def check_resumable(saved: dict, cfg: DictConfig, path: Path) -> None:
     old, new = comparable_config(saved), comparable_config(cfg)
     if old != new:
@@ -149,21 +148,6 @@ def save_run(path: Path, state: dict[str, Any]) -> None:
         "bytes": path.stat().st_size,
     }
     atomic_write_text(path.with_name(CHECKPOINT_META_NAME), json.dumps(meta, indent=2))
-
-
-def read_meta(path: str | Path) -> dict[str, Any] | None:
-    """The metadata record of the checkpoint at ``path`` (method, env, seed, frames,
-    updates), without loading it; None when there is none or it no longer describes the
-    file beside it (a checkpoint written by older code, replaced, or truncated)."""
-    path = Path(path)
-    meta_path = path.with_name(CHECKPOINT_META_NAME)
-    try:
-        meta = json.loads(meta_path.read_text())
-        if path.stat().st_size != meta["bytes"]:
-            return None
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
-    return meta
 
 
 #: Loss-state key parts of checkpoints written while ``make_ppo_loss`` was functional.

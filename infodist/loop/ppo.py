@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections import defaultdict
-from dataclasses import dataclass
 from typing import Any
 
 import torch
@@ -19,6 +18,7 @@ from infodist.loop.models import (
     VALUE_KEY,
     actor_critic_networks,
 )
+from infodist.loop.ppo_config import PPOConfig
 from infodist.loop.tensor_loss import TensorClipPPOLoss
 
 #: Network outputs stored at collection time; the loss recomputes them with gradients.
@@ -34,24 +34,6 @@ def minibatch_frames(frames: TensorDictBase, loss_module: LossModule) -> TensorD
     if getattr(loss_module, "reads_next", False):
         return frames.exclude(*COLLECTION_ONLY_KEYS)
     return frames.exclude(*COLLECTION_ONLY_KEYS, "next")
-
-
-@dataclass
-class PPOConfig:
-    """PPO hyper-parameters (torch-ac / rl-starter-files names in parentheses)."""
-
-    lr: float = 1e-3
-    adam_eps: float = 1e-8
-    epochs: int = 4
-    minibatch_size: int = 256
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
-    clip_epsilon: float = 0.2
-    entropy_coef: float = 0.01
-    value_coef: float = 0.5
-    max_grad_norm: float = 0.5
-    normalize_advantage: bool = False
-    clip_value_loss: bool = True
 
 
 def make_ppo_loss(model: ActorValueOperator, ppo: PPOConfig, **options: Any) -> ClipPPOLoss:

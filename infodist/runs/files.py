@@ -76,3 +76,18 @@ def read_metrics_rows(run_dir: str | Path) -> list[dict[str, str]]:
 def read_sources(run_dir: str | Path) -> dict[str, Any]:
     """A transfer job's ``sources.json``: ``{"all": [{"run_dir": ...}, ...], "best": ...}``."""
     return json.loads((Path(run_dir) / SOURCES_NAME).read_text())
+
+
+def read_meta(path: str | Path) -> dict[str, Any] | None:
+    """The metadata record of the checkpoint at ``path`` (method, env, seed, frames,
+    updates), without loading it; None when there is none or it no longer describes the
+    file beside it (a checkpoint written by older code, replaced, or truncated)."""
+    path = Path(path)
+    meta_path = path.with_name(CHECKPOINT_META_NAME)
+    try:
+        meta = json.loads(meta_path.read_text())
+        if path.stat().st_size != meta["bytes"]:
+            return None
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return meta

@@ -15,6 +15,8 @@ import re
 from collections.abc import Mapping
 from typing import Any
 
+from omegaconf import DictConfig, OmegaConf
+
 #: How a run is shown, logged, stored, threaded or collected, never which numbers it makes
 #: (collection paths give the same batches up to float rounding in the last bit of
 #: log-probs for odd shard sizes, thread counts only reorder float sums, and the compiled
@@ -107,3 +109,9 @@ def run_name(override_dirname: str) -> str:
             continue
         kept.append(item)
     return ",".join(kept).replace("/", "_") or "default"
+
+
+def comparable_config(cfg: DictConfig | dict) -> dict[str, Any]:
+    """The part of a config that must match for a resume to continue the same run."""
+    container = cfg if isinstance(cfg, dict) else OmegaConf.to_container(cfg, resolve=True)
+    return resume_comparable(container)

@@ -9,6 +9,9 @@ trained once, and a job killed mid-stage leaves a resumable checkpoint for the n
 method's ``needs:`` block, e.g. InfODist's teacher or JSRL's guide, and the feature-rank
 expert) and fills their paths into the config, so no method or analysis builds a trainer
 or reaches into the cache, and no ``Trainer`` is built inside another's construction.
+Torch (the trainer, the checkpoint loader) is imported only where a stage is trained or a
+checkpoint read whole: the population launcher plans a sweep of cached or stage-free jobs
+without it, while its workers import it (``infodist.launcher``).
 """
 
 from __future__ import annotations
@@ -23,9 +26,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from infodist.config import CONF_DIR
 from infodist.errors import CheckpointError, ConfigError
-from infodist.loop.checkpoint import comparable_config, load_checkpoint, preserved_rng, read_meta
-from infodist.loop.trainer import Trainer
-from infodist.runs.files import CHECKPOINT_NAME, SUMMARY_NAME
+from infodist.runs.files import CHECKPOINT_NAME, SUMMARY_NAME, read_meta
+from infodist.runs.keys import comparable_config
 
 #: The ``stage`` a cached run's summary.json reports (infodist.report reads it).
 STAGE_OF_KIND = {"sources": "source", "teachers": "teacher"}
@@ -90,6 +92,8 @@ def finished_stage(run_dir: Path, cfg: DictConfig) -> bool:
 def checkpoint_description(checkpoint: Path) -> dict | None:
     """Method, env, seed and frames of a checkpoint, read by loading it (None: unreadable,
     and an unreadable file is kept aside, never resumed from)."""
+    from infodist.loop.checkpoint import load_checkpoint
+
     try:
         state = load_checkpoint(checkpoint)
     except CheckpointError:
@@ -115,6 +119,9 @@ def cached_stage(cfg: DictConfig, kind: str) -> Path:
     run_dir.mkdir(parents=True, exist_ok=True)
     with FileLock(str(run_dir / ".lock")):
         if not finished_stage(run_dir, cfg):
+            from infodist.loop.checkpoint import preserved_rng
+            from infodist.loop.trainer import Trainer
+
             stage_cfg = OmegaConf.merge(cfg, {"run_dir": str(run_dir), "progress": False})
             with preserved_rng():
                 extra = {"stage": STAGE_OF_KIND.get(kind, kind)}
@@ -145,6 +152,8 @@ def prepare(cfg: DictConfig) -> DictConfig:
             path = cached_teacher(cfg, int(need.frames))
             OmegaConf.update(cfg, f"method.{need.into}", str(path))
     if cfg.analysis.feature_rank_every and not cfg.analysis.get("expert_checkpoint"):
+        from infodist.loop.checkpoint import preserved_rng
+
         with preserved_rng():
             expert = cached_stage(expert_config(cfg), "teachers")
         OmegaConf.update(cfg, "analysis.expert_checkpoint", str(expert / CHECKPOINT_NAME))

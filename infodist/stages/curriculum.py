@@ -22,7 +22,6 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from infodist.errors import InfodistError
-from infodist.loop.trainer import Trainer
 from infodist.runs.files import CHECKPOINT_NAME, SOURCES_NAME, SUMMARY_NAME, atomic_write_text
 from infodist.stages.cache import CONF_DIR, cached_stage, prepare, stage_dir, with_method
 
@@ -149,6 +148,8 @@ def plan_job(cfg: DictConfig) -> Job:
 
 
 def run_curriculum(cfg: DictConfig) -> dict[str, Any]:
+    from infodist.loop.trainer import Trainer  # here: planning (plan_job) needs no torch
+
     job = plan_job(cfg)
     if job.cfg is None:
         return job.result or {}
