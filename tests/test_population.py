@@ -108,6 +108,7 @@ def test_on_the_batched_engine_population_runs_are_their_solo_runs(tmp_path):
 
 
 @NEEDS_CPP
+@pytest.mark.slow  # ~10 s (a compile): the compiled engine and populations are each in make test
 def test_a_population_on_the_compiled_engine_is_the_eager_population(tmp_path):
     """``compile_env=true`` reaches the population's one engine and changes no number."""
     batched = ("env.backend=batched",)

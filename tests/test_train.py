@@ -125,6 +125,7 @@ def test_kill_and_rerun_resumes_from_last_checkpoint(tmp_path):
         "checkpoint.every_updates=5",
         "torch_threads=1",
         "progress=false",
+        "raw_fps_frames=0",
         f"hydra.run.dir={run_dir}",
     ]
     cmd = [sys.executable, "-m", "infodist.train", *args]
