@@ -221,11 +221,13 @@ class PopulationLauncher(Launcher):
             # Whether a run can join a population is read off its loss factory and hooks,
             # which import torch: a worker (forked ready from the server) reads them, so
             # this process plans a sweep without importing torch, while the server does.
-            cfgs = [run.cfg for run in planned]
+            pending = [run for run in planned if progress(run.cfg) is not None]
+            cfgs = [run.cfg for run in pending]
             reasons = pool.submit(poolability, cfgs).result() if cfgs else []
-            groups = group_runs(planned, self.size, self.n_jobs, reasons)
+            groups = group_runs(pending, self.size, self.n_jobs, reasons)
             log.info(
-                f"{len(planned)} runs to train or resume: {len(groups)} groups "
+                f"{len(pending)} runs to train or resume ({len(planned) - len(pending)} "
+                f"finished already): {len(groups)} groups "
                 f"(sizes {[len(g) for g in groups]}) on {self.n_jobs} workers"
             )
             grouped = {run.index for group in groups for run in group}
