@@ -23,7 +23,7 @@ from __future__ import annotations
 import json
 import logging
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
@@ -130,20 +130,17 @@ def group_runs(
     planned: Sequence[Planned],
     size: int,
     workers: int = 1,
-    reasons: Sequence[str | None] | None = None,
+    ask: Callable[[list[DictConfig]], Sequence[str | None]] = poolability,
 ) -> list[list[Planned]]:
     """Consecutive runs (the sweep's order) that can share every op, ``size`` at most per
     group, spread over ``workers``; finished runs are left out, runs that cannot be pooled
-    are groups of one. ``reasons``: each run's :func:`not_poolable`, where it was asked
-    elsewhere (default: asked here)."""
-    if reasons is None:
-        reasons = poolability([run.cfg for run in planned])
+    are groups of one. ``ask`` maps the unfinished runs' configs to their
+    :func:`not_poolable` reasons (default: here; the launcher asks a worker)."""
+    pending = [(run, at) for run in planned if (at := progress(run.cfg)) is not None]
+    reasons = ask([run.cfg for run, _ in pending]) if pending else []
     groups: list[list[Planned]] = []
     last_key = None
-    for run, reason in zip(planned, reasons, strict=True):
-        at = progress(run.cfg)
-        if at is None:
-            continue
+    for (run, at), reason in zip(pending, reasons, strict=True):
         key = None if reason else (population_key(run.cfg), at)
         if key is not None and key == last_key and len(groups[-1]) < size:
             groups[-1].append(run)
@@ -221,16 +218,16 @@ class PopulationLauncher(Launcher):
             # Whether a run can join a population is read off its loss factory and hooks,
             # which import torch: a worker (forked ready from the server) reads them, so
             # this process plans a sweep without importing torch, while the server does.
-            pending = [run for run in planned if progress(run.cfg) is not None]
-            cfgs = [run.cfg for run in pending]
-            reasons = pool.submit(poolability, cfgs).result() if cfgs else []
-            groups = group_runs(pending, self.size, self.n_jobs, reasons)
+            def ask(cfgs: list[DictConfig]) -> list[str | None]:
+                return pool.submit(poolability, cfgs).result()
+
+            groups = group_runs(planned, self.size, self.n_jobs, ask)
+            grouped = {run.index for group in groups for run in group}
             log.info(
-                f"{len(pending)} runs to train or resume ({len(planned) - len(pending)} "
+                f"{len(grouped)} runs to train or resume ({len(planned) - len(grouped)} "
                 f"finished already): {len(groups)} groups "
                 f"(sizes {[len(g) for g in groups]}) on {self.n_jobs} workers"
             )
-            grouped = {run.index for group in groups for run in group}
             for run in planned:
                 if run.index not in grouped:  # finished earlier: report it as a solo job would
                     summary = json.loads((Path(run.cfg.run_dir) / SUMMARY_NAME).read_text())
