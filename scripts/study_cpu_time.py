@@ -1,6 +1,7 @@
 """CPU time of a study: the wall time of every training stage it used, one core each.
 
     python scripts/study_cpu_time.py runs/paper-small
+    python -m scripts.study_cpu_time results/study2/runs      (an export: infodist.runs.export)
 
 Counts each source run (found through the jobs' ``sources.json``) once, the teachers and
 experts trained while the study ran (by file time: a shared cache may hold older ones), and
@@ -40,7 +41,27 @@ def transfer_modes(jobs: list[Path]) -> dict[str, tuple[int, float, float]]:
     return {mode: (int(r), s, f) for mode, (r, s, f) in sorted(modes.items())}
 
 
+def exported(study: Path) -> None:
+    """An export holds each stage once (``<method>/source/seed<s>``, ``<method>/<env>/r<r>/
+    seed<s>``): its CPU time, without what the export keeps no record of (sources retrained
+    on a fresh machine, InfODist's demonstrations, evaluations outside a stage)."""
+    stages = [p.parent for p in study.glob(f"**/{SUMMARY_NAME}")]
+    sources = [p for p in stages if p.parent.name == "source"]
+    jobs = [p for p in stages if p.parent.name != "source"]
+    source_s = sum(stage_seconds(p) for p in sources)
+    transfer_s = sum(stage_seconds(p) for p in jobs)
+    print(f"source stages: {len(sources)} runs, {source_s / 3600:.2f} CPU-hours")
+    print(f"transfer jobs: {len(jobs)} runs, {transfer_s / 3600:.2f} CPU-hours")
+    for mode, (runs, seconds, frames) in transfer_modes(jobs).items():
+        rate = frames / seconds if seconds else float("nan")
+        print(f"  {mode}: {runs} runs, {seconds / 3600:.2f} CPU-hours, {rate:,.0f} frames/CPU-s")
+    print(f"total: {(source_s + transfer_s) / 3600:.2f} CPU-hours")
+
+
 def main(study: Path) -> None:
+    if not any(study.glob(f"**/{SOURCES_NAME}")):
+        exported(study)
+        return
     sources: set[Path] = set()
     for listing in study.glob(f"**/{SOURCES_NAME}"):
         for run in read_sources(listing.parent)["all"]:

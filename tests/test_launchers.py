@@ -110,3 +110,21 @@ def test_study_cpu_time_charges_a_population_run_its_share_of_the_core(tmp_path)
     assert study_cpu_time.stage_seconds(pooled) == 101.0  # 700 s shared by 7 runs
     modes = study_cpu_time.transfer_modes([alone, pooled])
     assert modes == {"alone": (1, 701.0, 7000), "population of 7": (1, 101.0, 7000)}
+
+
+def test_study_cpu_time_of_an_export_counts_each_stage_once(tmp_path, capsys):
+    from scripts import study_cpu_time
+
+    def summary(name: str, **fields) -> None:
+        path = tmp_path / name / "summary.json"
+        path.parent.mkdir(parents=True)
+        path.write_text(json.dumps({"wall_time_s": 3599.0, "setup_time_s": 1.0, **fields}))
+
+    summary("sparse/source/seed0", frames=200_000)
+    summary("sparse/multiroom_key/r0/seed0", frames=400_000, population=2)
+    summary("infodist/multiroom_key/r0/seed0", frames=400_000, population=2)
+    study_cpu_time.main(tmp_path)  # no sources.json: an export (infodist.runs.export)
+    out = capsys.readouterr().out
+    assert "source stages: 1 runs, 1.00 CPU-hours" in out
+    assert "transfer jobs: 2 runs, 1.00 CPU-hours" in out  # two halves of one core-hour
+    assert "total: 2.00 CPU-hours" in out
