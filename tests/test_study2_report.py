@@ -196,3 +196,20 @@ def test_source_stages_mixing_configurations_are_refused(raw, tmp_path, capsys):
     message = refusal(raw, tmp_path, capsys)
     assert "mixed configuration: sparse on source has 2 configurations" in message
     assert "curriculum.source_frames" in message
+
+
+def test_entropy_decline_is_the_first_update_minus_the_mean_over_25k_to_50k():
+    import pandas as pd
+
+    from scripts.study2_entropy_decline import summarise
+
+    rows = [
+        ("infodist", 0.001, 7, 21, frames, entropy)
+        for frames, entropy in ((2048, 1.5), (20480, 1.3), (30720, 1.1), (49152, 0.9))
+    ] + [("sparse", 0.01, 7, 21, 2048, 1.0), ("sparse", 0.01, 7, 21, 40960, 1.0)]
+    table = pd.DataFrame(
+        rows, columns=["method", "entropy_coef", "replicate", "seed", "frames", "ppo/entropy"]
+    )
+    summary = summarise(table)
+    assert summary.loc[("infodist", 0.001), "decline"] == 0.5  # 1.5 - mean(1.1, 0.9)
+    assert summary.loc[("sparse", 0.01), "decline"] == 0.0
