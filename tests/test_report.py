@@ -465,3 +465,19 @@ def test_frames_to_threshold_per_target_is_a_median_with_the_seeds_that_reached_
     lines = markdown.transfer_markdown(table.reset_index())
     assert "| infodist | 30k [10k, never] (2/3) |" in lines
     assert "| sparse | never [5k, never] (1/3) |" in lines
+
+
+def test_missing_source_runs_are_one_note_counted_once_per_resolved_path(tmp_path, capsys):
+    found = tmp_path / "source" / "seed0"
+    found.mkdir(parents=True)
+    (found / "summary.json").write_text(json.dumps({"method": "sparse", "stage": "source"}))
+    (found / "metrics.csv").write_text("frames,eval/success\n0,0.5\n")
+    gone = [tmp_path / "source" / f"seed{s}" for s in (1, 2, 3, 4)]
+    # every transfer of one source names it by its own relative path: one missing run
+    again = tmp_path / "multiroom_lava" / "r0" / "seed1" / ".." / ".." / ".." / "source" / "seed1"
+    runs = read.load_runs([found, *gone, again])
+    assert [r.path for r in runs] == [found.resolve()]
+    notes = capsys.readouterr().out.strip().splitlines()
+    assert len(notes) == 1
+    assert notes[0].startswith("[report] 4 source runs not found")
+    assert notes[0].endswith("and 1 more")

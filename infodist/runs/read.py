@@ -38,6 +38,10 @@ class NoRunsError(InfodistError):
     """DIR holds no readable run (no ``summary.json``)."""
 
 
+#: How many missing source runs a report's note names.
+MISSING_SHOWN = 3
+
+
 def note(message: str) -> None:
     print(f"[report] {message}")
 
@@ -132,17 +136,23 @@ def load_run(run_dir: Path) -> Run | None:
 
 
 def load_runs(dirs: Iterable[Path]) -> list[Run]:
-    """The readable runs among ``dirs``, once per resolved path."""
+    """The readable runs among ``dirs``, once per resolved path; the missing ones in one note
+    (an export of transfers alone names every transfer's source, none of them there)."""
     runs: dict[Path, Run] = {}
+    missing: set[Path] = set()
     for run_dir in dirs:
         if run_dir.resolve() in runs:
             continue
         if not (run_dir / SUMMARY_NAME).exists():
-            note(f"source run {run_dir} not found (cache moved or deleted?)")
+            missing.add(run_dir.resolve())
             continue
         run = load_run(run_dir)
         if run is not None:
             runs[run.path] = run
+    if missing:
+        shown = ", ".join(str(d) for d in sorted(missing)[:MISSING_SHOWN])
+        more = f" and {len(missing) - MISSING_SHOWN} more" if len(missing) > MISSING_SHOWN else ""
+        note(f"{len(missing)} source runs not found (cache moved or deleted?): {shown}{more}")
     return list(runs.values())
 
 
