@@ -14,6 +14,7 @@ split by how they ran, with their frames per CPU-second: the launchers side by s
 from __future__ import annotations
 
 import sys
+from collections.abc import Collection, Sequence
 from pathlib import Path
 
 from infodist.runs.files import SOURCES_NAME, SUMMARY_NAME, read_sources, read_summary
@@ -41,6 +42,20 @@ def transfer_modes(jobs: list[Path]) -> dict[str, tuple[int, float, float]]:
     return {mode: (int(r), s, f) for mode, (r, s, f) in sorted(modes.items())}
 
 
+def print_cpu_time(stages: dict[str, Collection[Path]], jobs: Sequence[Path]) -> None:
+    """Each group of stages' runs and CPU-hours, then the transfer jobs' (split by how they
+    ran, with their frames per CPU-second) and the total."""
+    total = 0.0
+    for label, runs in {**stages, "transfer jobs": jobs}.items():
+        seconds = sum(stage_seconds(p) for p in runs)
+        total += seconds
+        print(f"{label}: {len(runs)} runs, {seconds / 3600:.2f} CPU-hours")
+    for mode, (runs, seconds, frames) in transfer_modes(jobs).items():
+        rate = frames / seconds if seconds else float("nan")
+        print(f"  {mode}: {runs} runs, {seconds / 3600:.2f} CPU-hours, {rate:,.0f} frames/CPU-s")
+    print(f"total: {total / 3600:.2f} CPU-hours")
+
+
 def exported(study: Path) -> None:
     """An export holds each stage once (``<method>/source/seed<s>``, ``<method>/<env>/r<r>/
     seed<s>``): its CPU time, without what the export keeps no record of (sources retrained
@@ -48,22 +63,16 @@ def exported(study: Path) -> None:
     stages = [p.parent for p in study.glob(f"**/{SUMMARY_NAME}")]
     sources = [p for p in stages if p.parent.name == "source"]
     jobs = [p for p in stages if p.parent.name != "source"]
-    source_s = sum(stage_seconds(p) for p in sources)
-    transfer_s = sum(stage_seconds(p) for p in jobs)
-    print(f"source stages: {len(sources)} runs, {source_s / 3600:.2f} CPU-hours")
-    print(f"transfer jobs: {len(jobs)} runs, {transfer_s / 3600:.2f} CPU-hours")
-    for mode, (runs, seconds, frames) in transfer_modes(jobs).items():
-        rate = frames / seconds if seconds else float("nan")
-        print(f"  {mode}: {runs} runs, {seconds / 3600:.2f} CPU-hours, {rate:,.0f} frames/CPU-s")
-    print(f"total: {(source_s + transfer_s) / 3600:.2f} CPU-hours")
+    print_cpu_time({"source stages": sources}, jobs)
 
 
 def main(study: Path) -> None:
-    if not any(study.glob(f"**/{SOURCES_NAME}")):
+    listings = list(study.glob(f"**/{SOURCES_NAME}"))
+    if not listings:
         exported(study)
         return
     sources: set[Path] = set()
-    for listing in study.glob(f"**/{SOURCES_NAME}"):
+    for listing in listings:
         for run in read_sources(listing.parent)["all"]:
             sources.add(Path(run["run_dir"]))
     jobs = [p.parent for p in study.glob(f"**/{SUMMARY_NAME}") if "sources" not in p.parts]
@@ -76,17 +85,7 @@ def main(study: Path) -> None:
         for p in (c / "teachers").glob(f"*/{SUMMARY_NAME}")
         if p.stat().st_mtime >= first
     }
-    source_s = sum(stage_seconds(p) for p in sources)
-    teacher_s = sum(stage_seconds(p) for p in teachers)
-    transfer_s = sum(stage_seconds(p) for p in jobs)
-    total = source_s + teacher_s + transfer_s
-    print(f"source stages: {len(sources)} runs, {source_s / 3600:.2f} CPU-hours")
-    print(f"teachers/experts in the cache: {len(teachers)} runs, {teacher_s / 3600:.2f} CPU-hours")
-    print(f"transfer jobs: {len(jobs)} runs, {transfer_s / 3600:.2f} CPU-hours")
-    for mode, (runs, seconds, frames) in transfer_modes(jobs).items():
-        rate = frames / seconds if seconds else float("nan")
-        print(f"  {mode}: {runs} runs, {seconds / 3600:.2f} CPU-hours, {rate:,.0f} frames/CPU-s")
-    print(f"total: {total / 3600:.2f} CPU-hours")
+    print_cpu_time({"source stages": sources, "teachers/experts in the cache": teachers}, jobs)
 
 
 if __name__ == "__main__":

@@ -141,10 +141,11 @@ def load_runs(dirs: Iterable[Path]) -> list[Run]:
     runs: dict[Path, Run] = {}
     missing: set[Path] = set()
     for run_dir in dirs:
-        if run_dir.resolve() in runs:
+        resolved = run_dir.resolve()
+        if resolved in runs:
             continue
         if not (run_dir / SUMMARY_NAME).exists():
-            missing.add(run_dir.resolve())
+            missing.add(resolved)
             continue
         run = load_run(run_dir)
         if run is not None:
