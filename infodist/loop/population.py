@@ -37,6 +37,7 @@ from tensordict import TensorDict, TensorDictBase
 
 from infodist.envs.vector_env import NUM_ACTIONS
 from infodist.errors import ConfigError
+from infodist.loop.allocator import keep_freed_memory
 from infodist.loop.build import env_seed, make_optimizer
 from infodist.loop.checkpoint import rng_state, set_rng_state
 from infodist.loop.population_batched import BatchedPopulationRollout
@@ -328,6 +329,7 @@ class PopulationTrainer:
 
     # -- the loop ---------------------------------------------------------------------------
     def train(self) -> list[dict[str, Any]]:
+        keep_freed_memory()
         trainers = self.trainers
         raw_fps = raw_env_rate(trainers[0].cfg)
         sittings = []

@@ -20,6 +20,7 @@ import torch
 from omegaconf import DictConfig
 from tensordict import TensorDictBase
 
+from infodist.loop.allocator import keep_freed_memory
 from infodist.loop.build import Components, make_collector, make_components
 from infodist.loop.checkpoint import restore_run, run_state, save_run
 from infodist.loop.evaluation import evaluate_greedy, evaluate_greedy_batched
@@ -85,6 +86,7 @@ class Trainer:
         finished = finished_summary(self.run_dir, self.progress.frames, self.cfg.total_frames)
         if finished is not None:
             return finished
+        keep_freed_memory()
         sitting = self.open_sitting()
         collector = None
         try:
