@@ -127,3 +127,52 @@ def test_a_stacked_population_batch_keeps_each_runs_critic():
             torchrl_gae(model, cfg)(run)
             for key in OUTPUTS:
                 torch.testing.assert_close(batch[k].get(key), run.get(key), msg=str(key))
+
+
+def test_collected_values_leave_the_critic_only_the_episode_ends():
+    """A batch carrying V(s_t) from its collection (``Rollout``'s values): GAE takes them as
+    they are and runs the critic on the ends' s'_t alone. Marked values (the critic's + 1)
+    show they are the ones GAE used."""
+    torch.manual_seed(0)
+    model = make_actor_critic((7, 7, 3), 7)
+    critic = CountingCritic(model.get_value_operator())
+    batch = continuous_batch()
+    value_of = model.get_value_operator()
+    with torch.no_grad():
+        marked = value_of(batch.select("observation").clone()).get(VALUE_KEY) + 1.0
+        batch.set(VALUE_KEY, marked.clone())
+        next_value = value_of(batch.get("next").select("observation").clone()).get(VALUE_KEY)
+        CollectedBatchGAE(critic, gamma=0.9, lmbda=0.8)(batch)
+    assert critic.rows == [4 + 3]  # s' at the 4 episode ends and the 3 envs' last steps
+    assert torch.equal(batch.get(VALUE_KEY), marked)
+    # V(s'_t): the collected V(s_{t+1}) inside episodes, the critic's at the ends
+    ends = batch.get(("next", "done")).squeeze(-1).clone()
+    ends[:, -1] = True
+    expected_next = marked.roll(-1, dims=1)
+    expected_next[ends] = next_value[ends]
+    torch.testing.assert_close(batch.get(("next", VALUE_KEY)), expected_next, rtol=0, atol=1e-6)
+    advantage, target = reference_gae(
+        marked[..., 0],
+        expected_next[..., 0],
+        batch.get(("next", "reward")).squeeze(-1),
+        batch.get(("next", "done")).squeeze(-1),
+        batch.get(("next", "terminated")).squeeze(-1),
+        0.9,
+        0.8,
+    )
+    torch.testing.assert_close(batch.get("advantage").squeeze(-1), advantage)
+    torch.testing.assert_close(batch.get("value_target").squeeze(-1), target)
+
+
+def test_collected_values_are_ignored_where_a_next_state_was_rewritten():
+    torch.manual_seed(0)
+    model, cfg = make_actor_critic((7, 7, 3), 7), PPOConfig(gamma=0.9, gae_lambda=0.8)
+    batch = continuous_batch()
+    batch.get(("next", "observation"))[1, 7] += 1
+    batch.set(VALUE_KEY, torch.full((3, 12, 1), 5.0))  # stale: not the critic's
+    theirs = batch.exclude(VALUE_KEY).clone()
+    with torch.no_grad():
+        make_gae(model, cfg)(batch)
+        torchrl_gae(model, cfg)(theirs)
+    for key in OUTPUTS:
+        torch.testing.assert_close(batch.get(key), theirs.get(key), msg=str(key))

@@ -54,6 +54,11 @@ def test_the_batched_collector_fills_plain_ppo_batches_on_the_configs_device(mak
     assert all(p.device.type == device for p in trainer.model.parameters())
     state = trainer.optimizer.state_dict()["state"]
     assert all(v.device.type == device for s in state.values() for v in s.values() if v.dim())
+    # the critic's V(s_t) of the collected states, for GAE (Rollout's values)
+    with torch.no_grad():
+        critic = trainer.model.get_value_operator()
+        expected = critic(batch.select("observation").clone()).get("state_value")
+    torch.testing.assert_close(batch.get("state_value"), expected, rtol=0, atol=1e-6)
     # an episode's end: its next holds the terminal step, the following root a fresh layout
     done = batch.get(("next", "done"))[..., 0]
     lengths = batch.get(("next", "episode_length"))[..., 0]

@@ -56,12 +56,13 @@ def metrics(tmp_path, tag: str, seed: int) -> pd.DataFrame:
 
 
 def assert_same_run(solo: pd.DataFrame, pop: pd.DataFrame) -> None:
-    """Episodes, evaluations: identical; losses and norms: equal to float rounding."""
+    """Episodes, evaluations: identical; losses and norms: equal to float rounding (the
+    objective is a mean of near-cancelling terms, ~1e-4 here: absolute tolerance 1e-6)."""
     assert list(solo["update"]) == list(pop["update"])
     exact = [c for c in solo if c.startswith(("train/", "eval/")) or c in ("update", "frames")]
     pd.testing.assert_frame_equal(solo[exact], pop[exact])
     for column in ("ppo/loss_objective", "ppo/loss_critic", "ppo/entropy", "ppo/grad_norm"):
-        np.testing.assert_allclose(pop[column], solo[column], rtol=1e-4, atol=1e-7)
+        np.testing.assert_allclose(pop[column], solo[column], rtol=1e-4, atol=1e-6)
 
 
 def test_population_runs_are_their_solo_runs(tmp_path):
@@ -357,3 +358,19 @@ def test_a_population_sweep_trains_and_its_launcher_never_imports_torch(tmp_path
     assert "4 groups (sizes [3, 1, 1, 1])" in done.stdout + done.stderr
     summaries = sorted(sweep.rglob("summary.json"))
     assert len(summaries) == 6 and done.stdout.count("summary: ") == 6
+
+
+@pytest.mark.parametrize("backend", ["gym", "batched"])
+def test_a_population_collects_each_runs_critic_values(tmp_path, backend):
+    """Each run's batch carries V(s_t) of its own network (the stacked critic's row k)."""
+    cfgs = [cfg_for(tmp_path, backend, s, f"env.backend={backend}") for s in SEEDS]
+    population = PopulationTrainer(cfgs)
+    rollouts = population.make_collection()
+    batches = population.collect(rollouts)
+    for rollout in rollouts:
+        rollout.shutdown()
+    for trainer, batch in zip(population.trainers, batches, strict=True):
+        with torch.no_grad():
+            critic = trainer.model.get_value_operator()
+            expected = critic(batch.select("observation").clone()).get("state_value")
+        torch.testing.assert_close(batch.get("state_value"), expected, rtol=0, atol=1e-6)

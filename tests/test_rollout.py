@@ -53,6 +53,9 @@ def assert_same_batches(fast, plain, atol: float = 0.0) -> None:
     dones = 0
     for a, b in zip(fast, plain, strict=True):
         keys = set(a.keys(include_nested=True, leaves_only=True))
+        # the fast loops also carry the critic's V(s_t) from collection (Rollout's values),
+        # which TorchRL's Collector (an actor-only policy) leaves to GAE
+        keys -= {"state_value"} - set(b.keys())
         assert keys <= set(b.keys(include_nested=True, leaves_only=True))
         for key in keys:
             tol = atol if a.get(key).is_floating_point() else 0.0
@@ -156,3 +159,29 @@ def test_fast_path_keeps_the_learning_curve(make_cfg, tmp_path, variant):
             rtol=1e-4,
             atol=1e-6,
         )
+
+
+@pytest.mark.parametrize(
+    ("workers", "pipeline"), [(1, False), (2, True)], ids=["FastRollout", "PipelinedRollout"]
+)
+def test_the_fast_loops_collect_the_critics_values_of_the_states(make_cfg, workers, pipeline):
+    """V(s_t) written while collecting is the model's critic on the batch's states (to the
+    rounding of another row count): what GAE reads instead of its own pass."""
+    cfg = make_cfg(
+        "env.backend=gym",
+        "env=multiroom_n1",
+        "num_envs=6",
+        "num_steps=40",
+        "total_frames=480",
+        f"num_workers={workers}",
+        f"pipeline={str(pipeline).lower()}",
+    )
+    trainer = Trainer(cfg)
+    collector = trainer.make_collector()
+    batch = next(iter(collector))
+    collector.shutdown()
+    with torch.no_grad():
+        critic = trainer.model.get_value_operator()
+        expected = critic(batch.select("observation").clone()).get("state_value")
+    assert batch.get("state_value").shape == (6, 40, 1)
+    torch.testing.assert_close(batch.get("state_value"), expected, rtol=0, atol=1e-6)

@@ -11,6 +11,12 @@ structure (a hook rewrote an observation, a hand-built batch) the critic runs on
 ``s'_t`` instead; either way the values are the critic's on exactly ``s_t`` and ``s'_t``,
 equal to the vmapped GAE's up to the float rounding of a matrix product over another number
 of rows (``tests/test_advantage.py``).
+
+A batch collected by this project's loops already carries ``V(s_t)`` (``state_value``,
+computed beside the policy from the same embedding: ``infodist.loop.rollout.Rollout``), so
+the critic runs on the episode ends' ``s'_t`` only: the encoder's pass over the whole batch,
+~7% of a default iteration, is gone. The collected values are used only where the batch
+shows the structure above; a transform that rewrites observations must drop them.
 """
 
 from __future__ import annotations
@@ -63,6 +69,11 @@ class CollectedBatchGAE(GAE):
             wanted = ends.flatten(0, r - 1).any(0) if r else ends
             where = (slice(None),) * r + wanted.nonzero(as_tuple=True)
             extra = after.select(*keys)[where]
+            collected = batch.get(VALUE_KEY, None)
+            if collected is not None:
+                next_value = collected.roll(-1, dims=time)
+                next_value[where] = self.critic(extra).get(VALUE_KEY)
+                return collected, next_value
         else:
             where, extra = None, after.select(*keys).reshape(*runs, -1)
         values = self.critic(torch.cat([states, extra], r)).get(VALUE_KEY)

@@ -83,7 +83,8 @@ def collect_worker(conn, env_options: EnvOptions, obs_shape, num_actions, steps,
         torch.manual_seed(seed)
         env = MiniGridVecEnv(**env_options)
         model = make_actor_critic(tuple(obs_shape), num_actions)
-        rollout = FastRollout(env, model, env.num_envs * steps, total_frames=0)
+        # the worker holds the policy's weights only: GAE computes the values
+        rollout = FastRollout(env, model, env.num_envs * steps, total_frames=0, values=False)
         conn.send(("ready", None))
         while (weights := conn.recv()) is not None:
             load_policy_weights(model, weights)

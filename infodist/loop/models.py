@@ -176,3 +176,13 @@ def actor_critic_networks(
         return None
     encoder, actor_head, features, value = (m.module for m in leaves)
     return ActorCriticNetworks(wiring[0][0][0], encoder, actor_head, features, value)
+
+
+def collection_critic(model: nn.Module) -> nn.Module | None:
+    """The critic from the shared embedding to ``V(s)`` (features then value), which a
+    collection loop runs beside the actor head so that GAE need not run the encoder over
+    the batch again (``CollectedBatchGAE``); None where the model is wired otherwise."""
+    networks = actor_critic_networks(model)
+    if networks is None:
+        return None
+    return nn.Sequential(networks.critic_features, networks.critic_value)

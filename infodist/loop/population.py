@@ -40,6 +40,7 @@ from infodist.errors import ConfigError
 from infodist.loop.allocator import keep_freed_memory
 from infodist.loop.build import env_seed, make_optimizer
 from infodist.loop.checkpoint import rng_state, set_rng_state
+from infodist.loop.models import collection_critic
 from infodist.loop.population_batched import BatchedPopulationRollout
 from infodist.loop.ppo import PPOConfig, make_gae, make_ppo_loss, minibatch_frames
 from infodist.loop.rollout import FastRollout, sample_categorical, steps_envs_in_process
@@ -176,6 +177,8 @@ class PopulationTrainer:
         self.gae = make_gae(self.model, self.ppo, run_dims=1)
         leaves = network_leaves(self.model)
         self.encoder, self.actor_head = leaves[0].module, leaves[1].module
+        # V(s_t) computed while collecting, for GAE (``Rollout``'s ``values``)
+        self.critic = collection_critic(self.model)
         # Per run, once: (stacked network, the run's own copy) and the run's parameters in
         # the stacked optimizer's order, for the per-iteration sync.
         self._networks = [
@@ -250,7 +253,9 @@ class PopulationTrainer:
 
     def collect(self, rollouts: Sequence[Any]) -> list[TensorDict]:
         if isinstance(rollouts[0], BatchedPopulationRollout):
-            return rollouts[0].rollout(self.encoder, self.actor_head, self.streams, NUM_ACTIONS)
+            return rollouts[0].rollout(
+                self.encoder, self.actor_head, self.streams, NUM_ACTIONS, self.critic
+            )
         return self.rollout(rollouts)
 
     @torch.no_grad()
@@ -267,9 +272,11 @@ class PopulationTrainer:
                 with streams.torch_only():
                     race[k].exponential_()
             with torch.inference_mode():
-                action, log_prob = sample_categorical(self.actor_head(self.encoder(obs)), race)
+                embedding = self.encoder(obs)
+                action, log_prob = sample_categorical(self.actor_head(embedding), race)
+                value = self.critic(embedding) if self.critic is not None else None
             for k, r in enumerate(rollouts):
-                r.step(action[k], log_prob[k])
+                r.step(action[k], log_prob[k], None if value is None else value[k])
         return [r.end_batch() for r in rollouts]
 
     # -- update -----------------------------------------------------------------------------

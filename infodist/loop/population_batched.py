@@ -18,6 +18,7 @@ from tensordict import TensorDict
 
 from infodist.envs.batched import PartitionedStream
 from infodist.envs.batched.torchrl_env import BatchedMiniGridEnv
+from infodist.loop.models import VALUE_KEY
 from infodist.loop.rollout import assemble_batch, sample_categorical
 from infodist.loop.tensor_rollout import StepStack
 
@@ -56,8 +57,14 @@ class BatchedPopulationRollout:
 
     @torch.no_grad()
     def rollout(
-        self, encoder, actor_head, streams: Sequence[TorchStream], num_actions: int
+        self,
+        encoder,
+        actor_head,
+        streams: Sequence[TorchStream],
+        num_actions: int,
+        critic=None,
     ) -> list[TensorDict]:
+        """``critic`` given: each batch also carries ``state_value`` (``Rollout``'s values)."""
         device = self.env.device
         # [K, N, steps, ...]
         root, nxt, drawn = StepStack(time_dim=2), StepStack(time_dim=2), StepStack(time_dim=2)
@@ -69,8 +76,10 @@ class BatchedPopulationRollout:
                 with stream.torch_only():
                     race[k].exponential_()
             with torch.inference_mode():
-                logits = actor_head(encoder(current["observation"]))
-                action, log_prob = sample_categorical(logits, race)
+                embedding = encoder(current["observation"])
+                action, log_prob = sample_categorical(actor_head(embedding), race)
+                if critic is not None:
+                    drawn.add({VALUE_KEY: critic(embedding)})
             drawn.add({"action": action, "log_prob": log_prob})
             out = self.env.step_tensors(action.reshape(-1))
             nxt.add(self._by_run(out))
@@ -83,6 +92,7 @@ class BatchedPopulationRollout:
                 policy["action"][k],
                 policy["log_prob"][k],
                 device,
+                values=policy[VALUE_KEY][k] if VALUE_KEY in policy else None,
             )
             for k in range(self.k)
         ]

@@ -17,7 +17,7 @@ import torch
 from tensordict import TensorDict
 
 from infodist.envs.vector_env import MiniGridVecEnv, where_done
-from infodist.loop.models import policy_networks
+from infodist.loop.models import VALUE_KEY, collection_critic, policy_networks
 
 FLAG_KEYS = ("done", "terminated", "truncated")
 
@@ -51,15 +51,19 @@ def assemble_batch(
     actions: torch.Tensor,
     log_probs: torch.Tensor,
     device: torch.device | None = None,
+    values: torch.Tensor | None = None,
 ) -> TensorDict:
     """The collected ``[num_envs, steps]`` tensors as one batch with the Collector's keys:
-    the root entries, all-false root flags, actions, their log-probs and ``next``."""
+    the root entries, all-false root flags, actions, their log-probs and ``next``; and the
+    critic's ``state_value`` where the loop computed it while collecting (``values``)."""
     n, steps = actions.shape
     batch = dict(root)
     for key in FLAG_KEYS:
         batch[key] = torch.zeros(n, steps, 1, dtype=torch.bool, device=device)
     batch["action"] = actions
     batch["action_log_prob"] = log_probs
+    if values is not None:
+        batch[VALUE_KEY] = values
     batch["next"] = nxt
     # The Collector marks the time dim; GAE and other value estimators look for it.
     return TensorDict(batch, batch_size=[n, steps], names=[None, "time"], device=device)
@@ -74,11 +78,19 @@ def steps_envs_in_process(cfg) -> bool:
 class Rollout:
     """What every fast collection loop shares: the policy networks, ``steps`` per batch, and
     iteration over ``[num_envs, steps]`` batches until ``total_frames`` are collected;
-    subclasses say how the envs are reset (``_reset``) and a batch collected (``rollout``)."""
+    subclasses say how the envs are reset (``_reset``) and a batch collected (``rollout``).
 
-    def __init__(self, env, model, frames_per_batch: int, total_frames: int) -> None:
+    With ``values`` (the default) the loop also runs the critic on the step's embedding and
+    the batch carries ``state_value``: ``V(s_t)`` under the parameters it collected with,
+    which GAE then reads instead of running the encoder over the batch again. A loop whose
+    parameters may change before GAE (asynchronous collection) passes ``values=False``."""
+
+    def __init__(
+        self, env, model, frames_per_batch: int, total_frames: int, values: bool = True
+    ) -> None:
         self.env = env
         self.encoder, self.actor_head = policy_networks(model)
+        self.critic = collection_critic(model) if values else None
         self.num_actions = self.actor_head[-1].out_features
         self.steps = frames_per_batch // env.num_envs
         self.total_frames = total_frames
@@ -120,25 +132,34 @@ class FastRollout(Rollout):
         return {k: np.empty((n, steps, *v.shape[1:]), v.dtype) for k, v in like.items()}
 
     @staticmethod
-    def batch(root, nxt, actions, log_probs) -> TensorDict:
+    def batch(root, nxt, actions, log_probs, values=None) -> TensorDict:
         """One TensorDict over the ``[num_envs, steps]`` arrays of a collected batch."""
-        return assemble_batch(as_tensors(root), as_tensors(nxt), actions, log_probs)
+        return assemble_batch(as_tensors(root), as_tensors(nxt), actions, log_probs, values=values)
 
     def _policy(self, obs: np.ndarray, race: torch.Tensor | None = None):
+        """(action, log-prob, ``V(s)`` or None) for a batch of observations."""
         # inference_mode skips autograd's version and view tracking (docs/benchmarks.md).
         with torch.inference_mode():
-            logits = self.actor_head(self.encoder(torch.from_numpy(obs)))
-            return sample_categorical(logits, race)
-
-    def rollout(self) -> TensorDict:
-        return self.batch(*self.arrays())
+            embedding = self.encoder(torch.from_numpy(obs))
+            action, log_prob = sample_categorical(self.actor_head(embedding), race)
+            value = self.critic(embedding) if self.critic is not None else None
+            return action, log_prob, value
 
     @torch.no_grad()
-    def arrays(self) -> tuple[dict, dict, torch.Tensor, torch.Tensor]:
-        """One batch as (root arrays, next arrays, actions, log-probs), before wrapping."""
+    def rollout(self) -> TensorDict:
         self.start_batch()
         for _ in range(self.steps):
             self.step(*self._policy(self.observation))
+        return self.end_batch()
+
+    @torch.no_grad()
+    def arrays(self) -> tuple[dict, dict, torch.Tensor, torch.Tensor]:
+        """One batch as (root arrays, next arrays, actions, log-probs), before wrapping
+        (what an asynchronous worker sends: no values)."""
+        self.start_batch()
+        for _ in range(self.steps):
+            action, log_prob, _ = self._policy(self.observation)
+            self.step(action, log_prob)
         return self.end_arrays()
 
     # -- lockstep collection: a caller that computes the actions (a population) -----------------
@@ -148,15 +169,23 @@ class FastRollout(Rollout):
         self._root, self._nxt, self._t = self._buffers(self._current), {}, 0
         self._actions = torch.empty(n, steps, dtype=torch.int64)
         self._log_probs = torch.empty(n, steps)
+        self._values: torch.Tensor | None = None
 
-    def step(self, action: torch.Tensor, log_prob: torch.Tensor) -> None:
-        """Record the current observations and ``action`` as this step, step every env with
-        it, store the ``next`` entries and reset the envs whose episodes ended."""
+    def step(
+        self, action: torch.Tensor, log_prob: torch.Tensor, value: torch.Tensor | None = None
+    ) -> None:
+        """Record the current observations and ``action`` (and the critic's ``value`` of
+        them, if given at every step) as this step, step every env with it, store the
+        ``next`` entries and reset the envs whose episodes ended."""
         t, root, nxt = self._t, self._root, self._nxt
-        for key, value in self._current.items():
-            root[key][:, t] = value
+        for key, value_now in self._current.items():
+            root[key][:, t] = value_now
         self._actions[:, t] = action
         self._log_probs[:, t] = log_prob
+        if value is not None:
+            if self._values is None:
+                self._values = torch.empty(self.env.num_envs, self.steps, 1)
+            self._values[:, t] = value
         out = self.env.step_arrays(action.numpy())
         if not nxt:
             nxt.update(self._buffers(out))
@@ -174,7 +203,7 @@ class FastRollout(Rollout):
         return self._root, self._nxt, self._actions, self._log_probs
 
     def end_batch(self) -> TensorDict:
-        return self.batch(*self.end_arrays())
+        return self.batch(*self.end_arrays(), values=self._values)
 
 
 class PipelinedRollout(FastRollout):
@@ -201,6 +230,7 @@ class PipelinedRollout(FastRollout):
         root, nxt = self._buffers(self._current), {}
         actions = torch.empty(n, steps, dtype=torch.int64)
         log_probs = torch.empty(n, steps)
+        values = torch.empty(n, steps, 1) if self.critic is not None else None
         current = {key: value.copy() for key, value in self._current.items()}
 
         def receive(shard: int, t: int) -> None:
@@ -220,11 +250,13 @@ class PipelinedRollout(FastRollout):
                     receive(shard, t - 1)
                 for key, value in current.items():
                     root[key][lo:hi, t] = value[lo:hi]
-                action, log_prob = self._policy(current["observation"][lo:hi], race[lo:hi])
+                action, log_prob, value = self._policy(current["observation"][lo:hi], race[lo:hi])
                 actions[lo:hi, t] = action
                 log_probs[lo:hi, t] = log_prob
+                if values is not None:
+                    values[lo:hi, t] = value
                 self.env.step_shard_async(shard, action.numpy())
         for shard in range(len(shards)):
             receive(shard, steps - 1)
         self._current = current
-        return self.batch(root, nxt, actions, log_probs)
+        return self.batch(root, nxt, actions, log_probs, values)

@@ -18,6 +18,7 @@ from typing import Protocol
 import torch
 from tensordict import TensorDict
 
+from infodist.loop.models import VALUE_KEY
 from infodist.loop.rollout import Rollout, assemble_batch, sample_categorical
 
 
@@ -77,8 +78,10 @@ class TensorRollout(Rollout):
             frame = self._frame()
             root.add(frame)
             with torch.inference_mode():
-                logits = self.actor_head(self.encoder(frame["observation"]))
-                action, log_prob = sample_categorical(logits)
+                embedding = self.encoder(frame["observation"])
+                action, log_prob = sample_categorical(self.actor_head(embedding))
+                if self.critic is not None:
+                    drawn.add({VALUE_KEY: self.critic(embedding)})
             drawn.add({"action": action, "log_prob": log_prob})
             executed = action
             for step in self.tensor_steps:
@@ -91,7 +94,12 @@ class TensorRollout(Rollout):
             self._current = self.env.reset_tensors(out["done"][:, 0])
         policy = drawn.stacked()
         return assemble_batch(
-            root.stacked(), nxt.stacked(), policy["action"], policy["log_prob"], self.env.device
+            root.stacked(),
+            nxt.stacked(),
+            policy["action"],
+            policy["log_prob"],
+            self.env.device,
+            values=policy.get(VALUE_KEY),
         )
 
 
