@@ -16,6 +16,7 @@ from infodist.envs import make_batched_env
 from infodist.errors import ConfigError
 from infodist.loop.build import make_collector
 from infodist.loop.population import not_poolable
+from infodist.loop.ppo import EpochMinibatches
 from infodist.loop.tensor_rollout import TensorRollout
 from infodist.loop.trainer import Trainer
 from infodist.stages.cache import stage_key
@@ -260,3 +261,33 @@ def test_layout_workers_need_no_main_guard_in_a_users_script(tmp_path):
         [sys.executable, str(script)], capture_output=True, text=True, timeout=120
     )
     assert done.returncode == 0 and done.stdout.strip() == "130", done.stderr[-2000:]
+
+
+@pytest.mark.parametrize(("rewrites", "kept"), [(False, True), (True, False)])
+def test_collected_values_reach_gae_unless_a_transform_replaced_the_observations(
+    make_cfg, monkeypatch, rewrites, kept
+):
+    """A batch transform that hands back other observations makes the collected V(s_t)
+    stale: the trainer drops them and GAE runs the critic on the new states."""
+    trainer = Trainer(make_cfg(BATCHED, "env=multiroom_n1"))
+    collector = trainer.make_collector()
+    batch = collector.rollout()
+    collector.shutdown()
+    assert "state_value" in batch.keys()  # noqa: SIM118
+
+    def transform(td):
+        if rewrites:
+            td.set("observation", td.get("observation").clone())
+        return td
+
+    trainer.method.batch_transforms.append(transform)
+    seen = []
+    forward = type(trainer.gae).forward
+
+    def recording(self, td, **kwargs):
+        seen.append("state_value" in td.keys())  # noqa: SIM118
+        return forward(self, td, **kwargs)
+
+    monkeypatch.setattr(type(trainer.gae), "forward", recording)
+    trainer.iteration(batch, EpochMinibatches(trainer.cfg.minibatch_size))
+    assert seen == [kept]

@@ -26,6 +26,7 @@ from infodist.loop.checkpoint import restore_run, run_state, save_run
 from infodist.loop.evaluation import evaluate_greedy, evaluate_greedy_batched
 from infodist.loop.hooks import TRAIN_MASK_KEY, RunProgress, TrainContext
 from infodist.loop.metrics import ExperimentLogger
+from infodist.loop.models import OBS_KEY, VALUE_KEY
 from infodist.loop.policy import GreedyPolicy
 from infodist.loop.ppo import EpochMinibatches, ppo_update
 from infodist.loop.run_io import (
@@ -109,10 +110,14 @@ class Trainer:
         """One PPO iteration on a collected batch: hooks, transforms, GAE, PPO epochs."""
         hooks = [(hook, self.ctx.for_hook(hook)) for hook in self.method.hooks]
         row: dict[str, Any] = {}
+        collected_obs = batch.get(OBS_KEY, None)
         for hook, ctx in hooks:
             row.update(hook.on_collected(batch, ctx))
         for transform in self.method.batch_transforms:
             batch = transform(batch)
+        if batch.get(OBS_KEY, None) is not collected_obs:
+            # the collected V(s_t) are of the observations a hook or transform replaced
+            batch = batch.exclude(VALUE_KEY)
         with torch.no_grad():
             self.gae(batch)
         for hook, ctx in hooks:
