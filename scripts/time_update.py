@@ -1,0 +1,55 @@
+"""Milliseconds and page faults of one stacked population's PPO update on a fixed batch.
+
+    python -m scripts.time_update [K] [REPEATS]          (defaults: 4 10)
+    INFODIST_KEEP_FREED_MEMORY=0 python -m scripts.time_update   (glibc's default allocator)
+
+Builds K default runs as a population, collects one batch, runs two updates to warm up,
+then times REPEATS more on the same batch: the median and minimum milliseconds, and the
+process's minor page faults per update (``getrusage``), with the allocator setting a
+training process applies (``infodist.loop.allocator``) unless opted out.
+"""
+
+from __future__ import annotations
+
+import resource
+import statistics
+import sys
+import tempfile
+import time
+
+from infodist.config import compose
+from infodist.loop.allocator import keep_freed_memory
+from infodist.loop.population import PopulationTrainer
+
+
+def main(size: int, repeats: int) -> None:
+    kept = keep_freed_memory()
+    root = tempfile.mkdtemp()
+    overrides = ["total_frames=4096", "eval.every_frames=0", "progress=false"]
+    cfgs = [compose([f"run_dir={root}/s{s}", f"seed={s}", *overrides]) for s in range(size)]
+    population = PopulationTrainer(cfgs)
+    for trainer, streams in zip(population.trainers, population.streams, strict=True):
+        with streams.active():
+            trainer.open_sitting(raw_fps=1.0, progress=False)
+    rollouts = population.make_collection()
+    batches = population.collect(rollouts)
+    for rollout in rollouts:
+        rollout.shutdown()
+    for _ in range(2):
+        population.update(batches)
+    seconds = []
+    faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(repeats):
+        start = time.perf_counter()
+        population.update(batches)
+        seconds.append(time.perf_counter() - start)
+    faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults
+    print(
+        f"K={size}, freed memory kept: {kept}: update {statistics.median(seconds) * 1e3:.1f} ms "
+        f"(min {min(seconds) * 1e3:.1f}), {faults / repeats:,.0f} page faults per update"
+    )
+
+
+if __name__ == "__main__":
+    args = [int(a) for a in sys.argv[1:3]]
+    main(*(args + [4, 10][len(args) :]))
