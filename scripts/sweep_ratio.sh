@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Issue 27's sweep target as one command: ROUNDS interleaved rounds of plain minigrid's
+# random-action rate on all cores (`make bench`'s "sweep: plain-minigrid" row, one run) and
+# the whole 8-seed M1 sweep (scripts/time_sweep.sh) of each checkout; per round and
+# checkout the sweep's trained frames per wall second over that round's raw rate, then the
+# median ratio per checkout. The machine's speed drifts between minutes, so only ratios
+# within a round are read.
+# Usage: bash scripts/sweep_ratio.sh [ROUNDS] [CHECKOUT ...]   (defaults: 3 .)
+# A checkout is a directory holding the project (e.g. a git worktree of an older commit);
+# every one runs with this checkout's .venv, and the raw rate is measured by this one.
+set -euo pipefail
+rounds=${1:-3}; shift || true
+checkouts=("$@"); [ ${#checkouts[@]} -eq 0 ] && checkouts=(.)
+here=$(pwd); PY=${PY:-$here/.venv/bin/python}
+lines=()
+for round in $(seq "$rounds"); do
+  out=$(mktemp)
+  $PY -m scripts.bench --no-scaling --no-async --no-compiled --no-peer --repeats 1 \
+    --frames 30720 --warmup 4096 --methods sparse --only "sweep: plain-minigrid" \
+    --out "$out" > /dev/null 2>&1
+  raw=$(grep "^| sweep: plain-minigrid" "$out" | awk -F'|' '{gsub(/[ ,]/, "", $3); print $3}')
+  rm -f "$out"
+  echo "round $round: plain minigrid $raw frames/s"
+  for checkout in "${checkouts[@]}"; do
+    line=$(cd "$checkout" && PY=$PY bash "$here/scripts/time_sweep.sh" 102400 batched | tail -1)
+    rate=$(echo "$line" | sed -E 's/.*= ([0-9,]+) trained.*/\1/' | tr -d ,)
+    ratio=$(awk -v a="$rate" -v b="$raw" 'BEGIN { printf "%.2f", a / b }')
+    echo "round $round: $checkout: $line -> ${ratio}x"
+    lines+=("$checkout $ratio")
+  done
+done
+for checkout in "${checkouts[@]}"; do
+  printf '%s\n' "${lines[@]}" | awk -v c="$checkout" '$1 == c { print $2 }' | sort -n |
+    awk -v c="$checkout" '{ r[NR] = $1 } END {
+      m = (NR % 2) ? r[(NR + 1) / 2] : (r[NR / 2] + r[NR / 2 + 1]) / 2
+      printf "%s: median %.2fx plain minigrid over %d rounds (%.2f-%.2f)\n", c, m, NR, r[1], r[NR] }'
+done
