@@ -38,6 +38,22 @@ def torchrl_gae(model, cfg: PPOConfig) -> GAE:
     )
 
 
+def assert_textbook_gae(batch, value: torch.Tensor, next_value: torch.Tensor) -> None:
+    """The batch's advantages and value targets are the recursion's (gamma 0.9, lambda 0.8)
+    on these ``V(s_t)`` and ``V(s'_t)`` ([envs, steps])."""
+    advantage, target = reference_gae(
+        value,
+        next_value,
+        batch.get(("next", "reward")).squeeze(-1),
+        batch.get(("next", "done")).squeeze(-1),
+        batch.get(("next", "terminated")).squeeze(-1),
+        0.9,
+        0.8,
+    )
+    torch.testing.assert_close(batch.get("advantage").squeeze(-1), advantage)
+    torch.testing.assert_close(batch.get("value_target").squeeze(-1), target)
+
+
 class CountingCritic(torch.nn.Module):
     """The model's value operator, recording how many states each call evaluates."""
 
@@ -77,17 +93,7 @@ def test_a_collected_batch_evaluates_only_the_next_states_that_are_not_the_follo
     with torch.no_grad():
         value = value_of(batch.select("observation").clone()).get(VALUE_KEY)[..., 0]
         next_value = value_of(batch.get("next").select("observation").clone()).get(VALUE_KEY)
-    advantage, target = reference_gae(
-        value,
-        next_value[..., 0],
-        batch.get(("next", "reward")).squeeze(-1),
-        batch.get(("next", "done")).squeeze(-1),
-        batch.get(("next", "terminated")).squeeze(-1),
-        0.9,
-        0.8,
-    )
-    torch.testing.assert_close(batch.get("advantage").squeeze(-1), advantage)
-    torch.testing.assert_close(batch.get("value_target").squeeze(-1), target)
+    assert_textbook_gae(batch, value, next_value[..., 0])
 
 
 def test_a_next_state_that_is_not_the_following_one_sends_every_next_state_to_the_critic():
@@ -151,17 +157,7 @@ def test_collected_values_leave_the_critic_only_the_episode_ends():
     expected_next = marked.roll(-1, dims=1)
     expected_next[ends] = next_value[ends]
     torch.testing.assert_close(batch.get(("next", VALUE_KEY)), expected_next, rtol=0, atol=1e-6)
-    advantage, target = reference_gae(
-        marked[..., 0],
-        expected_next[..., 0],
-        batch.get(("next", "reward")).squeeze(-1),
-        batch.get(("next", "done")).squeeze(-1),
-        batch.get(("next", "terminated")).squeeze(-1),
-        0.9,
-        0.8,
-    )
-    torch.testing.assert_close(batch.get("advantage").squeeze(-1), advantage)
-    torch.testing.assert_close(batch.get("value_target").squeeze(-1), target)
+    assert_textbook_gae(batch, marked[..., 0], expected_next[..., 0])
 
 
 def test_collected_values_are_ignored_where_a_next_state_was_rewritten():
