@@ -63,7 +63,6 @@ class CollectedBatchGAE(GAE):
         ends = after.get("done").reshape(batch.shape).clone()
         ends.select(time, steps - 1).fill_(True)
         runs = batch.shape[:r]
-        states = batch.select(*keys).reshape(*runs, -1)
         if continues(batch, ends, keys):
             # the steps where any run's episode ended, for all runs (V(s'_t) is right anyway)
             wanted = ends.flatten(0, r - 1).any(0) if r else ends
@@ -76,6 +75,7 @@ class CollectedBatchGAE(GAE):
                 return collected, next_value
         else:
             where, extra = None, after.select(*keys).reshape(*runs, -1)
+        states = batch.select(*keys).reshape(*runs, -1)
         values = self.critic(torch.cat([states, extra], r)).get(VALUE_KEY)
         own, other = values.split([states.shape[r], extra.shape[r]], dim=r)
         value = own.reshape(*batch.shape, -1)

@@ -43,7 +43,7 @@ from infodist.loop.checkpoint import rng_state, set_rng_state
 from infodist.loop.models import collection_critic
 from infodist.loop.population_batched import BatchedPopulationRollout
 from infodist.loop.ppo import PPOConfig, make_gae, make_ppo_loss, minibatch_frames
-from infodist.loop.rollout import FastRollout, sample_categorical, steps_envs_in_process
+from infodist.loop.rollout import FastRollout, act_and_value, steps_envs_in_process
 from infodist.loop.run_io import batch_metrics, raw_env_rate
 from infodist.loop.stacked import clip_grad_norm_per_run, network_leaves, stack_actor_critic
 from infodist.loop.trainer import Trainer
@@ -271,10 +271,9 @@ class PopulationTrainer:
             for k, streams in enumerate(self.streams):
                 with streams.torch_only():
                     race[k].exponential_()
-            with torch.inference_mode():
-                embedding = self.encoder(obs)
-                action, log_prob = sample_categorical(self.actor_head(embedding), race)
-                value = self.critic(embedding) if self.critic is not None else None
+            action, log_prob, value = act_and_value(
+                self.encoder, self.actor_head, self.critic, obs, race
+            )
             for k, r in enumerate(rollouts):
                 r.step(action[k], log_prob[k], None if value is None else value[k])
         return [r.end_batch() for r in rollouts]

@@ -19,7 +19,7 @@ from tensordict import TensorDict
 from infodist.envs.batched import PartitionedStream
 from infodist.envs.batched.torchrl_env import BatchedMiniGridEnv
 from infodist.loop.models import VALUE_KEY
-from infodist.loop.rollout import assemble_batch, sample_categorical
+from infodist.loop.rollout import act_and_value, assemble_batch
 from infodist.loop.tensor_rollout import StepStack
 
 
@@ -75,11 +75,11 @@ class BatchedPopulationRollout:
             for k, stream in enumerate(streams):
                 with stream.torch_only():
                     race[k].exponential_()
-            with torch.inference_mode():
-                embedding = encoder(current["observation"])
-                action, log_prob = sample_categorical(actor_head(embedding), race)
-                if critic is not None:
-                    drawn.add({VALUE_KEY: critic(embedding)})
+            action, log_prob, value = act_and_value(
+                encoder, actor_head, critic, current["observation"], race
+            )
+            if value is not None:
+                drawn.add({VALUE_KEY: value})
             drawn.add({"action": action, "log_prob": log_prob})
             out = self.env.step_tensors(action.reshape(-1))
             nxt.add(self._by_run(out))

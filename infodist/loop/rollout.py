@@ -40,6 +40,19 @@ def sample_categorical(
     return action, log_p.gather(-1, action.unsqueeze(-1)).squeeze(-1)
 
 
+def act_and_value(
+    encoder, actor_head, critic, obs: torch.Tensor, race: torch.Tensor | None = None
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+    """One policy step on a batch of observations: the sampled action, its log-prob and,
+    where ``critic`` is given, ``V(s)`` from the same embedding (else None); what every
+    collection loop computes per step (``Rollout``'s values)."""
+    # inference_mode skips autograd's version and view tracking (docs/benchmarks.md).
+    with torch.inference_mode():
+        embedding = encoder(obs)
+        action, log_prob = sample_categorical(actor_head(embedding), race)
+        return action, log_prob, critic(embedding) if critic is not None else None
+
+
 def as_tensors(arrays: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
     """numpy arrays as tensors sharing their memory."""
     return {key: torch.from_numpy(value) for key, value in arrays.items()}
@@ -138,28 +151,20 @@ class FastRollout(Rollout):
 
     def _policy(self, obs: np.ndarray, race: torch.Tensor | None = None):
         """(action, log-prob, ``V(s)`` or None) for a batch of observations."""
-        # inference_mode skips autograd's version and view tracking (docs/benchmarks.md).
-        with torch.inference_mode():
-            embedding = self.encoder(torch.from_numpy(obs))
-            action, log_prob = sample_categorical(self.actor_head(embedding), race)
-            value = self.critic(embedding) if self.critic is not None else None
-            return action, log_prob, value
+        return act_and_value(
+            self.encoder, self.actor_head, self.critic, torch.from_numpy(obs), race
+        )
 
-    @torch.no_grad()
     def rollout(self) -> TensorDict:
-        self.start_batch()
-        for _ in range(self.steps):
-            self.step(*self._policy(self.observation))
-        return self.end_batch()
+        return self.batch(*self.arrays(), values=self._values)
 
     @torch.no_grad()
     def arrays(self) -> tuple[dict, dict, torch.Tensor, torch.Tensor]:
-        """One batch as (root arrays, next arrays, actions, log-probs), before wrapping
-        (what an asynchronous worker sends: no values)."""
+        """One batch as (root arrays, next arrays, actions, log-probs), before wrapping; the
+        collected values, if any, stay in ``_values`` (an asynchronous worker has none)."""
         self.start_batch()
         for _ in range(self.steps):
-            action, log_prob, _ = self._policy(self.observation)
-            self.step(action, log_prob)
+            self.step(*self._policy(self.observation))
         return self.end_arrays()
 
     # -- lockstep collection: a caller that computes the actions (a population) -----------------

@@ -19,7 +19,7 @@ import torch
 from tensordict import TensorDict
 
 from infodist.loop.models import VALUE_KEY
-from infodist.loop.rollout import Rollout, assemble_batch, sample_categorical
+from infodist.loop.rollout import Rollout, act_and_value, assemble_batch
 
 
 class TensorEnv(Protocol):
@@ -77,11 +77,11 @@ class TensorRollout(Rollout):
         for _ in range(self.steps):
             frame = self._frame()
             root.add(frame)
-            with torch.inference_mode():
-                embedding = self.encoder(frame["observation"])
-                action, log_prob = sample_categorical(self.actor_head(embedding))
-                if self.critic is not None:
-                    drawn.add({VALUE_KEY: self.critic(embedding)})
+            action, log_prob, value = act_and_value(
+                self.encoder, self.actor_head, self.critic, frame["observation"]
+            )
+            if value is not None:
+                drawn.add({VALUE_KEY: value})
             drawn.add({"action": action, "log_prob": log_prob})
             executed = action
             for step in self.tensor_steps:
