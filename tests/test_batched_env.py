@@ -39,8 +39,8 @@ DIR_OF_STEP = {(1, 0): 0, (0, 1): 1, (-1, 0): 2, (0, -1): 3}
 
 
 def reference_env(name: str) -> gym.Env:
-    """The gym env with minigrid's own observation code (the reference)."""
-    return gym.make(resolve(name).gym_id, fast_obs=False)
+    """The gym env with minigrid's own observation code and room generator (the reference)."""
+    return gym.make(resolve(name).gym_id, fast_obs=False, minigrid_generator=True)
 
 
 def reference_obs(env: gym.Env) -> tuple[np.ndarray, np.ndarray]:

@@ -6,6 +6,10 @@ edit the generated layout in :meth:`MultiRoomTask._decorate`; every layout is th
 the exact oracle and redrawn until it is solvable within the horizon. Redraws consume the env's
 own generator, so ``reset(seed=s)`` stays deterministic.
 
+Rooms are drawn by :func:`infodist.envs.room_chain.draw_room_chain`: minigrid's own draws, in
+the same order, leaving the same state, in about half the time; ``minigrid_generator=True``
+uses ``MultiRoomEnv._gen_grid`` itself (the reference ``tests/test_room_chain.py`` compares).
+
 Observations come from :mod:`infodist.envs.fast_obs` (byte-identical to minigrid's and faster:
 docs/envs.md measures by how much) unless ``fast_obs=False`` asks for minigrid's own ``gen_obs``.
 """
@@ -20,6 +24,7 @@ from minigrid.envs.multiroom import MultiRoomEnv
 
 from infodist.envs.fast_obs import GridCodes
 from infodist.envs.oracle import plan_exists
+from infodist.envs.room_chain import draw_room_chain
 
 STEPS_PER_ROOM = 20
 GRID_SIZE = 13
@@ -35,8 +40,15 @@ class MultiRoomTask(MultiRoomEnv):
     #: (10-16% of a layout's CPU: ``python -m scripts.bench_layouts``) and returns no image.
     observe: bool = True
 
-    def __init__(self, rooms: int = 2, fast_obs: bool = True, **kwargs: Any) -> None:
+    def __init__(
+        self,
+        rooms: int = 2,
+        fast_obs: bool = True,
+        minigrid_generator: bool = False,
+        **kwargs: Any,
+    ) -> None:
         self.fast_obs = fast_obs
+        self.minigrid_generator = minigrid_generator
         self._codes: GridCodes | None = None
         self._changed_cell: tuple[int, int] | None = None
         super().__init__(
@@ -51,7 +63,10 @@ class MultiRoomTask(MultiRoomEnv):
 
     def _gen_grid(self, width: int, height: int) -> None:
         for _ in range(MAX_LAYOUT_TRIES):
-            super()._gen_grid(width, height)
+            if self.minigrid_generator:
+                super()._gen_grid(width, height)
+            else:
+                draw_room_chain(self, width, height)
             # reset() clears `carrying` only after generation; the oracle must not see last
             # episode's object in the agent's hands.
             self.carrying = None
