@@ -80,7 +80,8 @@ def measure_raw(
     if fast_obs:
         vec = make_gym_vector_env(env, num_envs, num_workers, pipeline=pipeline)
     else:
-        fns = [partial(make_env, env, fast_obs=False)] * num_envs
+        # plain minigrid: its own observation code and its own room generator
+        fns = [partial(make_env, env, fast_obs=False, minigrid_generator=True)] * num_envs
         vec = SyncVectorEnv(fns, copy=False, autoreset_mode=AutoresetMode.DISABLED)
     return random_action_rate(vec, frames, warmup, pipelined=pipeline)
 

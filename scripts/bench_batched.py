@@ -1,8 +1,8 @@
 """Raw random-action rate of the batched engine beside plain minigrid, one core each.
 
 Rows (each in its own child process, one torch thread, interleaved over ``--repeats``):
-plain minigrid (the project's gym env with minigrid's own ``gen_obs``, one env, resets
-included), the project's gym env with its numpy observation encoder, the layout generation
+plain minigrid (the project's gym env with minigrid's own ``gen_obs`` and room generator, one
+env, resets included), the project's gym env with its numpy observation encoder, the layout generation
 cost per reset (the gym env's ``reset(seed=...)``, what the engine's layout stream runs), and
 the engine (``BatchedMiniGridEnv.step_tensors``: view, statistics, auto-resets) at each N
 (and each ``--array-backends``: numpy or torch arrays, ``infodist.envs.batched.arrays``),
@@ -35,7 +35,8 @@ import numpy as np
 def plain_rate(env_name: str, frames: int, fast_obs: bool) -> dict:
     from infodist.envs import make_env
 
-    env = make_env(env_name, fast_obs=fast_obs)
+    # plain minigrid (fast_obs False) draws its rooms with minigrid's own generator too
+    env = make_env(env_name, fast_obs=fast_obs, minigrid_generator=not fast_obs)
     rng = np.random.default_rng(0)
     actions = rng.integers(0, 7, frames).tolist()
     env.reset(seed=0)

@@ -8,7 +8,9 @@ Generates ``--count`` layouts of each task's stream (``generate_chunk_with``, wh
 - ``default``: the layout env as the engine uses it (no observation at reset; the
   solvability check ``oracle.plan_exists``, bounds first, search where they do not settle);
 - ``with observation``: reset also builds the observation (as before the layout-only reset);
-- ``search check``: the solvability check is always the A* search (as before the bounds).
+- ``search check``: the solvability check is always the A* search (as before the bounds);
+- ``minigrid generator``: the rooms drawn by minigrid's own ``MultiRoomEnv._gen_grid``
+  instead of ``infodist.envs.room_chain`` (as before session 21).
 
 It prints the median CPU milliseconds per layout of each, and checks that the three give the
 same layouts. Interleaving keeps the ratios fair; process time, not wall time, leaves out the
@@ -34,7 +36,7 @@ TASKS = (
     "multiroom_n2,multiroom_n3,multiroom_n3_lava,multiroom_lava,multiroom_key,multiroom_box,"
     "multiroom_ball"
 )
-SETTINGS = ("default", "with observation", "search check")
+SETTINGS = ("default", "with observation", "search check", "minigrid generator")
 
 
 def _search_only(env: MultiRoomTask) -> bool:
@@ -49,12 +51,14 @@ def _search_only(env: MultiRoomTask) -> bool:
 def setting(env: MultiRoomTask, name: str) -> Iterator[None]:
     """``env`` (a layout env) under setting ``name`` for the duration of the block."""
     env.observe = name == "with observation"
+    env.minigrid_generator = name == "minigrid generator"
     if name == "search check":
         env._solvable = lambda: _search_only(env)  # type: ignore[method-assign]
     try:
         yield
     finally:
         env.observe = False
+        env.minigrid_generator = False
         env.__dict__.pop("_solvable", None)
 
 
@@ -77,9 +81,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeats", type=int, default=6, help="measurements per setting")
     parser.add_argument("--tasks", default=TASKS, help="comma-separated task names")
     args = parser.parse_args(argv)
-    header = "default, ms/layout | with reset's observation | search as the check | same layouts"
+    header = (
+        "default, ms/layout | with reset's observation | search as the check "
+        "| minigrid's generator | same layouts"
+    )
     print(f"| task | {header} |")
-    print("|---|---:|---:|---:|---|")
+    print("|---|---:|---:|---:|---:|---|")
     for name in args.tasks.split(","):
         env = layout_env(name)
         generate_chunk_with(env, 0, 0, 20)  # warm caches

@@ -121,15 +121,25 @@ def resolve(name: str) -> EnvSpec:
 
 
 def make_env(
-    name: str, full_obs: bool = False, render_mode: str | None = None, fast_obs: bool = True
+    name: str,
+    full_obs: bool = False,
+    render_mode: str | None = None,
+    fast_obs: bool = True,
+    minigrid_generator: bool = False,
 ) -> gym.Env:
     """One env whose observations are uint8 images: the 7x7x3 egocentric view (carried object in
     the agent's cell), or with ``full_obs`` the whole 13x13x3 grid (agent cell ``[10, 0, dir]``).
 
     ``fast_obs=False`` computes them with minigrid's own ``gen_obs`` and ``FullyObsWrapper``
-    instead of our byte-identical numpy encoder.
+    instead of our byte-identical numpy encoder, and ``minigrid_generator=True`` draws the
+    rooms with minigrid's own generator instead of ``room_chain`` (the same layouts).
     """
-    env = gym.make(resolve(name).gym_id, render_mode=render_mode, fast_obs=fast_obs)
+    env = gym.make(
+        resolve(name).gym_id,
+        render_mode=render_mode,
+        fast_obs=fast_obs,
+        minigrid_generator=minigrid_generator,
+    )
     if full_obs and fast_obs:
         return FullGridObs(env)
     if full_obs:
