@@ -1,14 +1,14 @@
 """Raw random-action rate of the batched engine beside plain minigrid, one core each.
 
 Rows (each in its own child process, one torch thread, interleaved over ``--repeats``):
-plain minigrid (the project's gym env with minigrid's own ``gen_obs`` and room generator, one
-env, resets included), the project's gym env with its numpy observation encoder, the layout generation
-cost per reset (the gym env's ``reset(seed=...)``, what the engine's layout stream runs), and
-the engine (``BatchedMiniGridEnv.step_tensors``: view, statistics, auto-resets) at each N
-(and each ``--array-backends``: numpy or torch arrays, ``infodist.envs.batched.arrays``),
-its layouts generated ahead of time (:meth:`LayoutStream.prefetch`) so the timed loop is the
-step alone; ``all-in`` charges the layouts it consumed at the measured generation cost to the
-same core. Memory: the child's peak RSS.
+plain minigrid (the project's gym env with minigrid's own ``gen_obs`` and room generator,
+one env, resets included), the project's gym env with its numpy observation encoder, the
+layout generation cost per reset (the gym env's ``reset(seed=...)``, what the engine's layout
+stream runs), and the engine (``BatchedMiniGridEnv.step_tensors``: view, statistics,
+auto-resets) at each N (and each ``--array-backends``: numpy or torch arrays,
+``infodist.envs.batched.arrays``), its layouts generated ahead of time
+(:meth:`LayoutStream.prefetch`) so the timed loop is the step alone; ``all-in`` charges the
+layouts it consumed at the measured generation cost to the same core. Memory: the child's peak RSS.
 
     python -m scripts.bench_batched [--env multiroom_n2] [--sizes 256,1024,4096]
         [--array-backends numpy,torch] [--out FILE]
