@@ -374,3 +374,30 @@ def test_a_population_collects_each_runs_critic_values(tmp_path, backend):
             critic = trainer.model.get_value_operator()
             expected = critic(batch.select("observation").clone()).get("state_value")
         torch.testing.assert_close(batch.get("state_value"), expected, rtol=0, atol=1e-6)
+
+
+def test_run_frames_is_the_two_index_gather() -> None:
+    """``RunFrames(flat)(rows)`` is ``flat[runs, rows]``: every entry, dtype and shape, for a
+    batch of plain entries (one ``index_select`` each) and one with nested entries."""
+    from tensordict import TensorDict
+
+    gen = torch.Generator().manual_seed(0)
+    k, frames = 3, 40
+    flat = TensorDict(
+        {
+            "observation": torch.randint(0, 11, (k, frames, 7, 7, 3), generator=gen).byte(),
+            "action": torch.randint(0, 7, (k, frames), generator=gen),
+            "advantage": torch.randn(k, frames, 1, generator=gen),
+        },
+        batch_size=[k, frames],
+    )
+    nested = flat.clone().set("next", flat.select("observation").clone())
+    rows = torch.stack([torch.randperm(frames, generator=gen)[:16] for _ in range(k)])
+    runs = torch.arange(k)[:, None]
+    for batch in (flat, nested):
+        taken, expected = population.RunFrames(batch)(rows), batch[runs, rows]
+        assert taken.batch_size == expected.batch_size == torch.Size([k, 16])
+        assert set(taken.keys(True, True)) == set(expected.keys(True, True))
+        for key in expected.keys(True, True):
+            assert taken.get(key).dtype == expected.get(key).dtype
+            assert torch.equal(taken.get(key), expected.get(key)), key

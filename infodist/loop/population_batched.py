@@ -66,25 +66,28 @@ class BatchedPopulationRollout:
     ) -> list[TensorDict]:
         """``critic`` given: each batch also carries ``state_value`` (``Rollout``'s values)."""
         device = self.env.device
-        # [K, N, steps, ...]
-        root, nxt, drawn = StepStack(time_dim=2), StepStack(time_dim=2), StepStack(time_dim=2)
+        # the env's entries [K * N, steps, ...] (viewed per run once, at the end); the
+        # policy's [K, N, steps, ...]
+        root, nxt, drawn = StepStack(time_dim=1), StepStack(time_dim=1), StepStack(time_dim=2)
         race = torch.empty(self.k, self.n, num_actions, device=device)
         for _ in range(self.steps):
-            current = self._by_run(self._current)
+            current = self._current
             root.add(current)
             for k, stream in enumerate(streams):
                 with stream.torch_only():
                     race[k].exponential_()
+            obs = current["observation"]
             action, log_prob, value = act_and_value(
-                encoder, actor_head, critic, current["observation"], race
+                encoder, actor_head, critic, obs.view(self.k, self.n, *obs.shape[1:]), race
             )
             if value is not None:
                 drawn.add({VALUE_KEY: value})
             drawn.add({"action": action, "log_prob": log_prob})
             out = self.env.step_tensors(action.reshape(-1))
-            nxt.add(self._by_run(out))
+            nxt.add(out)
             self._current = self.env.reset_tensors(out["done"][:, 0])
-        roots, nexts, policy = root.stacked(), nxt.stacked(), drawn.stacked()
+        roots, nexts = self._by_run(root.stacked()), self._by_run(nxt.stacked())
+        policy = drawn.stacked()
         return [
             assemble_batch(
                 {key: value[k] for key, value in roots.items()},

@@ -30,9 +30,13 @@ class Stacked(nn.Module):
             nn.Parameter(torch.stack([m.get_parameter(n).detach() for m in modules]))
             for n in self.names
         )
+        self._keys = {name: str(i) for i, name in enumerate(self.names)}  # ParameterList's
 
     def param(self, name: str) -> torch.Tensor:
-        return self.stacked[self.names.index(name)]
+        # Two dict lookups into the modules' own registries (always current): a forward asks
+        # for ~14 parameters, and ``ParameterList.__getitem__``'s index round trip through
+        # ``Module.__getattr__`` costs ~3 us each, ~5% of a population's collection step.
+        return self._modules["stacked"]._parameters[self._keys[name]]
 
     @torch.no_grad()
     def copy_into(self, k: int, module: nn.Module) -> None:
