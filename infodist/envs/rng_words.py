@@ -77,9 +77,9 @@ class WordStream:
             return
         self._open = False
         halves = self._used - self._held  # words taken from raw draws
-        if halves <= 0:  # no raw draw used: only PCG64's held word, if any
-            if len(self._words) > self._held or self._used:  # refilled, or held word used
-                self._bits.state = dict(self._start, has_uint32=0) if self._used else self._start
+        if halves <= 0:  # no refill happened (it only precedes taking a raw word)
+            if self._used:  # PCG64's held word was used
+                self._bits.state = dict(self._start, has_uint32=0)
             return
         raws, odd = divmod(halves, 2)
         self._bits.state = self._start

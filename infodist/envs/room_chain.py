@@ -7,8 +7,8 @@ most of a layout's CPU (``python -m scripts.bench_layouts``). :func:`draw_room_c
 same draws in the same order from a :class:`~infodist.envs.rng_words.WordStream` and writes
 the grid's cell list directly, so it leaves the env exactly as minigrid's ``_gen_grid`` does:
 the same grid, rooms, agent, goal (positions as ``np.int64``, as minigrid's draws return
-them) and generator state. ``tests/test_room_chain.py`` compares the two on 10,000 seeds per
-task; ``MultiRoomTask.minigrid_generator = True`` switches back to minigrid's own.
+them) and generator state. ``tests/test_room_chain.py`` compares the two (600 seeds per
+task, 10,000 behind ``slow``); ``MultiRoomTask(minigrid_generator=True)`` uses minigrid's own.
 """
 
 from __future__ import annotations
