@@ -6,6 +6,8 @@ PY := $(VENV)/bin/python
 TORCH_SPEC ?= torch==2.13.0
 STAMP := $(VENV)/.installed
 ARGS ?=
+# pytest-xdist workers for `make test`: one per core (TEST_WORKERS=0 runs it in one process).
+TEST_WORKERS ?= auto
 
 .PHONY: setup train test test-slow lint bench reproduce-small study2 study2-pilot mutation clean
 
@@ -22,9 +24,9 @@ $(STAMP): pyproject.toml
 train: $(STAMP)
 	$(PY) -m infodist.train $(ARGS)
 
-## The test suite (slow checks excluded; see test-slow).
+## The test suite (slow checks excluded; see test-slow), its tests spread over the cores.
 test: $(STAMP)
-	$(PY) -m pytest -q $(ARGS)
+	$(PY) -m pytest -q -n $(TEST_WORKERS) $(ARGS)
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow $(ARGS)
