@@ -207,6 +207,39 @@ def measure_population(
     return size * per_run
 
 
+def measure_whole_sweep(env: str, seeds: int, frames_per_run: int) -> float:
+    """The whole sweep as a user types it: ``seeds`` default runs on ``env`` through
+    ``hydra/launcher=population`` (planning, the workers' imports, training, the final
+    evaluations): every run's trained frames over the command's wall clock."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as root:
+        command = [
+            sys.executable,
+            "-m",
+            "infodist.train",
+            "-m",
+            "hydra/launcher=population",
+            "method=sparse",
+            f"env={env}",
+            "seed=" + ",".join(str(seed) for seed in range(seeds)),
+            f"total_frames={frames_per_run}",
+            "progress=false",
+            "raw_fps_frames=0",
+            f"cache_dir={root}/cache",
+            f"hydra.sweep.dir={root}/sweep",
+        ]
+        start = time.perf_counter()
+        proc = subprocess.run(command, capture_output=True, text=True)
+        wall = time.perf_counter() - start
+        if proc.returncode != 0:
+            raise RuntimeError(f"the sweep failed:\n{proc.stderr[-3000:]}")
+        summaries = [json.loads(p.read_text()) for p in Path(root).rglob("summary.json")]
+    if len(summaries) != seeds:
+        raise RuntimeError(f"the sweep wrote {len(summaries)} summaries, expected {seeds}")
+    return sum(s["frames"] for s in summaries) / wall
+
+
 def run_child(spec: dict[str, Any]) -> None:
     """Entry point of one measurement subprocess: prints one JSON line."""
     memory = PeakMemory()
@@ -219,6 +252,8 @@ def run_child(spec: dict[str, Any]) -> None:
         rate = measure_peer(**spec)
     elif kind == "population":
         rate = measure_population(**spec)
+    elif kind == "whole_sweep":
+        rate = measure_whole_sweep(**spec)
     else:
         raise SystemExit(f"unknown measurement kind {kind!r}")
     print(json.dumps({"fps": rate, "peak_mb": memory.stop()}))
@@ -317,6 +352,7 @@ ASYNC_ROW = "ours: `method=sparse env.backend=gym async_collection=true`"
 SWEEP_BATCHED = "sweep: stacked populations on the batched engine (default), 1 per core"
 COMPILED_ROW = "ours: `method=sparse compile_env=true` (the compile in the warm-up)"
 SWEEP_COMPILED = "sweep: stacked populations on the compiled batched engine, 1 per core"
+SWEEP_WHOLE = "sweep: a whole 8-seed sweep (`hydra/launcher=population`), wall clock"
 
 
 def default_layout_workers(total_frames: int = 200_000) -> int:
@@ -345,6 +381,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--no-compiled", action="store_true", help="skip the compile_env=true rows")
     parser.add_argument("--population", type=int, default=8, help="runs per stacked population")
+    parser.add_argument(
+        "--sweep-frames",
+        type=int,
+        default=102_400,
+        help="frames per run of the whole-sweep row (0 skips it)",
+    )
     parser.add_argument("--cores", type=int, default=os.cpu_count() or 1, help="sweep jobs")
     parser.add_argument("--out", type=Path, default=None, help="also write the table here")
     parser.add_argument(
@@ -439,13 +481,24 @@ def main(argv: list[str] | None = None) -> int:
                 **specs[SWEEP_BATCHED],
                 "extra": [*specs[SWEEP_BATCHED]["extra"], "compile_env=true"],
             }
+        if args.sweep_frames:
+            specs[SWEEP_WHOLE] = {
+                "kind": "whole_sweep",
+                "env": args.env,
+                "seeds": 8,
+                "frames_per_run": args.sweep_frames,
+            }
     if args.only:
         wanted = [part for part in args.only.split(",") if part]
         matched = [name for name in specs if any(w in name for w in wanted)]
         if not matched:
             parser.error(f"--only {args.only!r} matches no row")
-        reference = "raw: random actions, 1 process"  # every table's ratios need it
-        specs = {name: spec for name, spec in specs.items() if name == reference or name in matched}
+        # every table's ratios need its reference row
+        references = {"raw: random actions, 1 process"}
+        if any(name.startswith("sweep") for name in matched):
+            references.add(SWEEP_RAW)
+        keep = references | set(matched)
+        specs = {name: spec for name, spec in specs.items() if name in keep}
     results = measure_all(specs, args.repeats)
 
     command = " ".join(argv if argv is not None else sys.argv[1:])
@@ -515,6 +568,7 @@ def main(argv: list[str] | None = None) -> int:
             SWEEP_POPULATION,
             SWEEP_BATCHED,
             SWEEP_COMPILED,
+            SWEEP_WHOLE,
         )
         for name in sweep_rows:
             if name not in results:
@@ -524,6 +578,14 @@ def main(argv: list[str] | None = None) -> int:
                 f"| {name} | {row['fps']:,.0f} | {spread(row)} | {row['fps'] / plain:.2f} "
                 f"| {row['peak_mb']:,.0f} |"
             )
+        if SWEEP_WHOLE in results:
+            lines += [
+                "",
+                f"The whole sweep ({args.sweep_frames:,} frames per run) counts everything a user"
+                " waits for: planning, the workers' imports, training and the final evaluations"
+                f"; it ran at {results[SWEEP_WHOLE]['fps'] / plain:.2f}x plain minigrid's"
+                " random-action rate on the same cores (issue 27's target: 2.0x).",
+            ]
 
     if not args.no_scaling and any(name.startswith("scaling") for name in results):
         lines += [

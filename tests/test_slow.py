@@ -50,3 +50,23 @@ def test_make_bench_runs_on_the_default_backend(tmp_path):
     table = out.read_text()
     for row in ("(the default: batched engine)", "env.backend=gym`", "async_collection=true"):
         assert row in table, row
+
+
+@pytest.mark.slow
+def test_make_bench_times_a_whole_sweep_against_plain_minigrid(tmp_path):
+    """The whole-sweep row runs the user's 8-seed population sweep command and sets its
+    trained frames per wall second against plain minigrid on the same cores."""
+    from tests.conftest import run_module
+
+    out = tmp_path / "bench.md"
+    done = run_module(
+        "scripts.bench",
+        *("--only", "whole", "--sweep-frames", "512", "--repeats", "1"),
+        *("--frames", "2048", "--warmup", "1024", "--out", str(out)),
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    table = out.read_text()
+    assert "| sweep: plain-minigrid" in table
+    assert "| sweep: a whole 8-seed sweep (`hydra/launcher=population`), wall clock |" in table
+    assert "x plain minigrid's random-action rate on the same cores" in table
