@@ -182,6 +182,8 @@ def cpp_compiler() -> str | None:
 
 def check_device(value: str) -> None:
     """``value`` names a torch device this machine has, or a one-line ``ConfigError``."""
+    if value == "cpu":  # always there: the default's check imports no torch
+        return
     import torch
 
     try:

@@ -12,7 +12,6 @@ import json
 import sys
 
 from infodist.cli import Command, Option, checkpoint_option, description_of, env_option
-from infodist.loop.evaluation import evaluate_greedy
 
 COMMAND = Command(
     "python -m infodist.evaluate",
@@ -32,10 +31,12 @@ COMMAND = Command(
 
 
 def main(argv: list[str] | None = None) -> int:
-    from infodist.loop.checkpoint import load_checkpoint
-    from infodist.loop.policy import GreedyPolicy, model_from_checkpoint
-
     def body(args: dict[str, str]) -> str:
+        # here, after the arguments are parsed: a mistake is refused before torch is imported
+        from infodist.loop.checkpoint import load_checkpoint
+        from infodist.loop.evaluation import evaluate_greedy
+        from infodist.loop.policy import GreedyPolicy, model_from_checkpoint
+
         episodes, seed, num_envs = args["episodes"], args["seed"], args["num_envs"]
         state = load_checkpoint(args["checkpoint"])
         env_cfg = state["config"]["env"]

@@ -17,16 +17,14 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from infodist.analysis.layouts import state_graphs
-from infodist.analysis.reward_probe import horizon_of, score_ensemble
-from infodist.analysis.reward_quality import GraphScores, exact_proximity, reward_quality
 from infodist.cli import Command, Option, checkpoint_option, description_of, env_option
-from infodist.envs.state_graph import StateGraph
-from infodist.loop.checkpoint import load_checkpoint
-from infodist.methods.infodist.checkpoint import load_proximity_model
+
+if TYPE_CHECKING:
+    from infodist.envs.state_graph import StateGraph
 
 COMMAND = Command(
     "python -m infodist.proximity_map",
@@ -75,6 +73,8 @@ def draw(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from infodist.analysis.reward_quality import GraphScores, exact_proximity
 
     width = graph.full_obs.shape[1]
     grid = graph.full_obs[0][..., 0].T  # [y, x] object ids of the start state
@@ -139,6 +139,13 @@ def draw(
 
 def main(argv: list[str] | None = None) -> int:
     def body(args: dict[str, str]) -> str:
+        # here, after the arguments are parsed: a mistake is refused before torch is imported
+        from infodist.analysis.layouts import state_graphs
+        from infodist.analysis.reward_probe import horizon_of, score_ensemble
+        from infodist.analysis.reward_quality import reward_quality
+        from infodist.loop.checkpoint import load_checkpoint
+        from infodist.methods.infodist.checkpoint import load_proximity_model
+
         layout, seed = args["layout"], args["seed"]
         state = load_checkpoint(args["checkpoint"])
         learned = load_proximity_model(state, name=args["checkpoint"])

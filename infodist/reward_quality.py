@@ -15,11 +15,7 @@ import json
 import sys
 from typing import Any
 
-from infodist.analysis.reward_probe import RewardQualityProbe
 from infodist.cli import Command, Option, checkpoint_option, description_of, env_option
-from infodist.loop.checkpoint import load_checkpoint
-from infodist.loop.policy import model_from_checkpoint
-from infodist.methods.infodist.checkpoint import load_proximity_model, new_ensemble
 
 COMMAND = Command(
     "python -m infodist.reward_quality",
@@ -39,6 +35,12 @@ COMMAND = Command(
 def measure_checkpoint(
     path: str, env_name: str | None, layouts: int, seed: int, episodes: int
 ) -> dict[str, Any]:
+    # here, not at the top: the command refuses bad arguments before torch is imported
+    from infodist.analysis.reward_probe import RewardQualityProbe
+    from infodist.loop.checkpoint import load_checkpoint
+    from infodist.loop.policy import model_from_checkpoint
+    from infodist.methods.infodist.checkpoint import load_proximity_model, new_ensemble
+
     state = load_checkpoint(path)
     cfg = state["config"]
     learned = load_proximity_model(state, name=path)

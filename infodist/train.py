@@ -17,7 +17,7 @@ if __name__ == "__main__":
 import hydra  # noqa: E402 (after the fork server's start)
 from omegaconf import DictConfig, OmegaConf  # noqa: E402
 
-from infodist.config import register_schema  # noqa: E402
+from infodist.config import register_schema, validate  # noqa: E402
 from infodist.errors import InfodistError  # noqa: E402
 from infodist.runs.keys import run_name  # noqa: E402
 
@@ -26,7 +26,9 @@ register_schema()
 
 
 def run(cfg: DictConfig) -> dict:
-    """Run the job a composed config describes and return its summary."""
+    """Run the job a composed config describes and return its summary. The config's values
+    are checked first, so a bad one is refused before torch and the trainer are imported."""
+    validate(cfg)
     from infodist.stages.curriculum import run_curriculum
 
     return run_curriculum(cfg)

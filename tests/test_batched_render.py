@@ -1,12 +1,13 @@
 """The batched engine's frames are minigrid's: the same pixels as ``env.render()``, step by
-step, and the same GIF frames from ``infodist.visualize`` on either backend."""
+step, and the same GIF frames from ``infodist.episode_gifs`` (``python -m infodist.visualize``) on
+either backend."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from infodist import visualize
+from infodist import episode_gifs
 from infodist.envs.batched.render import EngineEpisodes
 from infodist.envs.oracle import shortest_actions
 from infodist.loop.evaluation import episode_seeds
@@ -22,7 +23,7 @@ def lockstep_frames(name: str, seeds: list[int], policy: str, seed: int = 0) -> 
     uniform random ones) and compare observation, reward, flags and frame at every step;
     returns the number of frames compared."""
     rng = np.random.default_rng(seed)
-    gym_env = visualize.GymEpisodes(name, seeds)
+    gym_env = episode_gifs.GymEpisodes(name, seeds)
     engine = EngineEpisodes(name, seeds)
     compared = 0
     for layout in seeds:
@@ -72,7 +73,7 @@ def test_visualize_draws_the_same_gif_frames_on_both_backends(tmp_path, proximit
     ckpt = fake_infodist_checkpoint(tmp_path / "checkpoint.pt", proximity_obs=proximity_obs)
     options = {"episodes": 2, "seed": 5, "sample": True, "proximity": True}
     frames = {
-        backend: visualize.gif_frames(str(ckpt), "multiroom_key", backend=backend, **options)
+        backend: episode_gifs.gif_frames(str(ckpt), "multiroom_key", backend=backend, **options)
         for backend in ("gym", "batched")
     }
     assert len(frames["batched"]) == len(frames["gym"]) > 2 * 3

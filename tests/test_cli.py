@@ -5,6 +5,10 @@ arguments parse alike; bad input is one line naming the bad value, exit 2, no tr
 from __future__ import annotations
 
 import importlib
+import os
+import subprocess
+import sys
+import textwrap
 from pathlib import Path
 
 import pytest
@@ -157,3 +161,40 @@ def test_commands_reject_bad_values_in_one_line(module, argv, message, capsys):
     assert importlib.import_module(f"infodist.{module}").main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+#: A mistake on each command's line, and the start of the message refusing it.
+MISTAKES = (
+    ("evaluate", ["episodes=0"], "missing checkpoint=PATH"),
+    ("reward_quality", ["checkpoint=x.pt", "layouts=0"], "invalid value layouts='0'"),
+    ("proximity_map", ["checkpoint=x.pt"], "missing out=PNG"),
+    ("visualize", ["out=x.gif"], "missing checkpoint=PATH"),
+    ("train", ["lr=-1"], "invalid value lr=-1.0"),
+)
+
+
+def test_commands_refuse_a_mistake_before_importing_torch():
+    """A typo costs no torch import (~4-5 s on 2 cores): each command parses and checks its
+    arguments, and only then imports what does the work."""
+    script = textwrap.dedent(
+        """
+        import runpy, sys
+        sys.argv = [sys.argv[1], *sys.argv[2:]]
+        try:
+            runpy.run_module(f"infodist.{sys.argv[0]}", run_name="__main__")
+        except SystemExit as exc:
+            print("exit", exc.code, "torch imported:", "torch" in sys.modules)
+        """
+    )
+    env = {**os.environ, "WANDB_MODE": "disabled", "HYDRA_FULL_ERROR": "0"}
+    for module, argv, message in MISTAKES:
+        done = subprocess.run(
+            [sys.executable, "-c", script, module, *argv],
+            cwd=ROOT,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert message in done.stderr, (module, done.stderr[-2000:])
+        assert "exit 2 torch imported: False" in done.stdout, (module, done.stdout, done.stderr)
