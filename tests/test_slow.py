@@ -33,21 +33,23 @@ def test_every_method_solves_the_two_room_task(tmp_path, method):
     assert Trainer(prepare(cfg)).train()["final_success"] >= 0.9
 
 
+def bench_table(tmp_path, *args: str) -> str:
+    """``make bench``'s table for ``args`` (one repeat of each row)."""
+    from tests.conftest import run_module
+
+    out = tmp_path / "bench.md"
+    done = run_module("scripts.bench", *args, "--repeats", "1", "--out", str(out), timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return out.read_text()
+
+
 @pytest.mark.slow
 def test_make_bench_runs_on_the_default_backend(tmp_path):
     """``make bench``'s rows all compose and run (its rows name the backend each needs):
     a tiny run of every row but the peer, the scaling table and the sweep."""
-    from tests.conftest import run_module
-
-    out = tmp_path / "bench.md"
-    done = run_module(
-        "scripts.bench",
-        *("--no-scaling", "--no-sweep", "--no-peer", "--repeats", "1"),
-        *("--frames", "2048", "--warmup", "2048", "--out", str(out)),
-        timeout=600,
+    table = bench_table(
+        tmp_path, "--no-scaling", "--no-sweep", "--no-peer", "--frames", "2048", "--warmup", "2048"
     )
-    assert done.returncode == 0, done.stderr[-3000:]
-    table = out.read_text()
     for row in ("(the default: batched engine)", "env.backend=gym`", "async_collection=true"):
         assert row in table, row
 
@@ -56,17 +58,9 @@ def test_make_bench_runs_on_the_default_backend(tmp_path):
 def test_make_bench_times_a_whole_sweep_against_plain_minigrid(tmp_path):
     """The whole-sweep row runs the user's 8-seed population sweep command and sets its
     trained frames per wall second against plain minigrid on the same cores."""
-    from tests.conftest import run_module
-
-    out = tmp_path / "bench.md"
-    done = run_module(
-        "scripts.bench",
-        *("--only", "whole", "--sweep-frames", "512", "--repeats", "1"),
-        *("--frames", "2048", "--warmup", "1024", "--out", str(out)),
-        timeout=600,
+    table = bench_table(
+        tmp_path, "--only", "whole", "--sweep-frames", "512", "--frames", "2048", "--warmup", "1024"
     )
-    assert done.returncode == 0, done.stderr[-3000:]
-    table = out.read_text()
     assert "| sweep: plain-minigrid" in table
     assert "| sweep: a whole 8-seed sweep (`hydra/launcher=population`), wall clock |" in table
     assert "x plain minigrid's random-action rate on the same cores" in table
