@@ -2,8 +2,9 @@
 
 Every measurement runs in its own subprocess (so peak memory is its own) on the same env,
 the same envs x steps per batch, epochs and minibatch size. Rates exclude start-up: the
-first ``--warmup`` frames are not timed. Prints a markdown table (and writes it with
-``--out``). Timing targets live here, never in the test suite.
+first ``--warmup`` frames are not timed, except in the whole-sweep row, which times the
+sweep command from start to end (``--sweep-frames`` per run). Prints a markdown table (and
+writes it with ``--out``). Timing targets live here, never in the test suite.
 """
 
 from __future__ import annotations
