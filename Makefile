@@ -6,7 +6,8 @@ PY := $(VENV)/bin/python
 TORCH_SPEC ?= torch==2.13.0
 STAMP := $(VENV)/.installed
 ARGS ?=
-# pytest-xdist workers for `make test`: one per core (TEST_WORKERS=0 runs it in one process).
+# pytest-xdist workers for `make test` and `make test-slow`: one per core (TEST_WORKERS=0: one
+# process).
 TEST_WORKERS ?= auto
 
 .PHONY: setup train test test-slow lint bench reproduce-small study2 study2-pilot mutation clean
@@ -29,7 +30,7 @@ test: $(STAMP)
 	$(PY) -m pytest -q -n $(TEST_WORKERS) $(ARGS)
 
 test-slow: $(STAMP)
-	$(PY) -m pytest -q -m slow $(ARGS)
+	$(PY) -m pytest -q -n $(TEST_WORKERS) -m slow $(ARGS)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check infodist tests scripts
