@@ -61,13 +61,17 @@ run() {
   echo "== $file"; cat "$OUT/$file.txt"
 }
 
-# population OVERRIDES...: the JSON spec of `make bench`'s population measurement
-# (`python -m scripts.bench --child SPEC` prints its runs' frames/s together and the peak RSS)
+# population LIMIT_S FILE OVERRIDES...: `make bench`'s population measurement under `run`
+# (`scripts.bench --child SPEC` prints its runs' frames/s together and the peak RSS)
 population() {
-  local extra; extra=$(printf ', "%s"' env.backend=batched normalize_advantage=true "$@")
-  echo "{\"kind\": \"population\", \"env\": \"multiroom_key\", \"num_envs\": 16, \
-\"size\": $pop_size, \"frames\": $pop_frames, \"warmup\": $pop_warmup, \
-\"extra\": [${extra:2}]}"
+  local limit=$1 file=$2 spec; shift 2
+  spec=$($PY -c 'import json, sys
+size, frames, warmup = map(int, sys.argv[1:4])
+extra = ["env.backend=batched", "normalize_advantage=true", *sys.argv[4:]]
+print(json.dumps({"kind": "population", "env": "multiroom_key", "num_envs": 16, "size": size,
+                  "frames": frames, "warmup": warmup, "extra": extra}))' \
+    "$pop_size" "$pop_frames" "$pop_warmup" "$@")
+  run "$limit" "$file" $PY -m scripts.bench --child "$spec"
 }
 
 for step in "${steps[@]}"; do
@@ -87,12 +91,10 @@ print(torch.cuda.get_device_name() if d.type == 'cuda' else 'cpu')"
       run 150 training $PY -m infodist.train env.backend=batched device="$DEVICE" seed=0 \
         total_frames="$train_frames" progress=lines hydra.run.dir="$OUT/m1_$DEVICE" ;;
     population)
-      run 75 "population_$DEVICE" $PY -m scripts.bench --child "$(population device="$DEVICE")"
-      [ "$DEVICE" != cpu ] && run 75 population_cpu $PY -m scripts.bench --child \
-        "$(population device=cpu)" ;;
+      population 75 "population_$DEVICE" device="$DEVICE"
+      [ "$DEVICE" != cpu ] && population 75 population_cpu device=cpu ;;
     compiled)
-      run 180 population_compiled $PY -m scripts.bench --child \
-        "$(population device="$DEVICE" compile_env=true)" ;;
+      population 180 population_compiled device="$DEVICE" compile_env=true ;;
     slow)
       run 300 slow env INFODIST_TEST_DEVICE="$DEVICE" $PY -m pytest -q -m slow \
         tests/test_batched_env.py ;;
