@@ -203,6 +203,13 @@ def check_device(value: str) -> None:
             f"invalid value device={value!r}: this machine has no {device.type} device "
             "(torch.cuda.is_available() is False); use device=cpu"
         )
+    if device.type == "cuda" and device.index is not None:
+        count = torch.cuda.device_count()
+        if device.index >= count:
+            raise ConfigError(
+                f"invalid value device={value!r}: this machine has {count} cuda device(s), "
+                f"cuda:0 to cuda:{count - 1}"
+            )
 
 
 def check_method_source_frames(value: Any) -> None:

@@ -27,6 +27,7 @@ from infodist.envs.layout import exit_door_front
 from infodist.envs.oracle import shortest_actions
 from infodist.envs.registry import SPECS, resolve
 from infodist.envs.vector_env import MiniGridVecEnv
+from infodist.errors import ConfigError
 from tests.conftest import NEEDS_CPP
 
 TASKS = tuple(SPECS)  # the 7 curriculum tasks and the 1-room sanity task
@@ -536,6 +537,24 @@ def test_device_is_kept() -> None:
     assert all(v.device.type == torch.device(DEVICE).type for v in returned)
     # the default arrays: numpy on the CPU (cheaper dispatch), torch on any other device
     assert engine.ops.name == ("numpy" if torch.device(DEVICE).type == "cpu" else "torch")
+
+
+@pytest.mark.parametrize(
+    ("arguments", "message"),
+    [
+        ({"num_envs": 0}, r"num_envs=0: the number of envs must be an integer >= 1"),
+        ({"num_envs": 2.5}, r"num_envs=2.5: "),
+        ({"seed": -1}, r"seed=-1: the seed must be an integer >= 0"),
+        ({"layout_workers": -2}, r"layout_workers=-2: the number of layout processes"),
+        ({"device": "gpu0"}, r"device='gpu0': device must be a torch device"),
+        ({"device": "cuda:99"}, r"device='cuda:99': this machine has"),
+    ],
+)
+def test_bad_arguments_are_refused_in_one_line_naming_the_value(arguments, message) -> None:
+    call = {"name": "multiroom_n1", "num_envs": 2, "seed": 0, **arguments}
+    with pytest.raises(ConfigError, match=message) as error:
+        make_batched_env(**call)
+    assert "\n" not in str(error.value)
 
 
 def test_array_backend_errors_name_the_value_and_the_choices() -> None:

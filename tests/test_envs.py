@@ -67,6 +67,7 @@ def test_unknown_name_lists_valid_names() -> None:
     message = str(info.value)
     assert message.startswith("unknown env 'foo'; valid names: multiroom_n2, multiroom_n3, ")
     assert all(name in message for name in ENV_NAMES)
+    assert "multiroom_n1" in message.split("(or")[0]  # the sanity task is valid too
     assert isinstance(info.value, ValueError)
 
 

@@ -115,7 +115,7 @@ def resolve(name: str) -> EnvSpec:
     if name in _NAME_OF_ID:
         return SPECS[_NAME_OF_ID[name]]
     raise UnknownEnvError(
-        f"unknown env {name!r}; valid names: {', '.join(ENV_NAMES)} "
+        f"unknown env {name!r}; valid names: {', '.join(SPECS)} "
         f"(or their gym ids: {', '.join(GYM_IDS.values())})"
     )
 

@@ -28,13 +28,35 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from infodist.config import check_device
 from infodist.envs import NUM_ACTIONS
 from infodist.envs.batched.engine import BatchedEngine
 from infodist.envs.batched.layouts import LayoutStream, PartitionedStream
 from infodist.envs.vector_env import FULL_GRID_KEY
+from infodist.errors import ConfigError
 
 #: Key of the running off-path visit count (``offpath_visits=True``; the gym wrapper's info key).
 OFFPATH_VISITS_KEY = "offpath_visits"
+
+
+def check_arguments(num_envs: Any, seed: Any, device: Any, layout_workers: Any) -> None:
+    """A one-line ``ConfigError`` naming the bad value and what is allowed (not an index
+    error from deep inside the engine, or torch's assertion about a missing CUDA build)."""
+    whole = (int, np.integer)
+    if isinstance(num_envs, bool) or not isinstance(num_envs, whole) or num_envs < 1:
+        raise ConfigError(f"num_envs={num_envs!r}: the number of envs must be an integer >= 1")
+    if isinstance(seed, bool) or not isinstance(seed, whole) or seed < 0:
+        raise ConfigError(f"seed={seed!r}: the seed must be an integer >= 0")
+    if (
+        isinstance(layout_workers, bool)
+        or not isinstance(layout_workers, whole)
+        or layout_workers < 0
+    ):
+        raise ConfigError(
+            f"layout_workers={layout_workers!r}: the number of layout processes must be an "
+            "integer >= 0 (0: generate in this process)"
+        )
+    check_device(str(device))
 
 
 class BatchedMiniGridEnv(EnvBase):
@@ -68,6 +90,7 @@ class BatchedMiniGridEnv(EnvBase):
         compile_step: bool = False,
         array_backend: str = "auto",
     ) -> None:
+        check_arguments(num_envs, seed, device, layout_workers)
         super().__init__(batch_size=torch.Size([num_envs]), device=torch.device(device))
         self.env_name = env_name
         self.num_envs = n = num_envs
