@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -97,6 +98,34 @@ def test_outputs_and_evaluation_round_trip(make_cfg, tmp_path):
     line = json.loads(result.stdout.strip().splitlines()[-1])
     assert set(line) == {"success_rate", "mean_return", "mean_length", "episodes"}
     assert line["episodes"] == 6
+
+
+@pytest.mark.parametrize(("every", "evaluations"), [(256, 2), (384, 2)])
+def test_the_final_evaluation_reuses_the_last_periodic_one(
+    make_cfg, tmp_path, monkeypatch, every, evaluations
+):
+    """A budget the evaluation period divides ends with a periodic evaluation of the final
+    policy: the summary takes its numbers instead of playing the same layouts again; other
+    budgets evaluate once more at the end. Either way the summary's final numbers are those
+    a fresh evaluation of the trained policy gives."""
+    calls = []
+    evaluate = Trainer.evaluate
+
+    def counted(self):
+        calls.append(self.progress.frames)
+        return evaluate(self)
+
+    monkeypatch.setattr(Trainer, "evaluate", counted)
+    cfg = make_cfg("total_frames=512", f"eval.every_frames={every}", "eval.episodes=6")
+    trainer = Trainer(cfg)
+    summary = trainer.train()
+    assert len(calls) == evaluations and calls[-1] == 512
+    fresh = evaluate(trainer)
+    assert summary["final_success"] == fresh["success_rate"]
+    assert summary["final_return"] == fresh["mean_return"]
+    assert summary["final_length"] == fresh["mean_length"]
+    last = read_metrics(Path(cfg.run_dir))[-1]
+    assert (last["eval/success"] != "") == (every == 256)
 
 
 def test_evaluate_cli_rejects_missing_and_corrupt_checkpoints(tmp_path):

@@ -66,6 +66,9 @@ class Trainer:
         p = self.parts
         self.ctx = TrainContext(p.model, p.loss_module, p.optimizer, self.run_dir, self.progress)
         self.resumed, self.frames_to_threshold = restore_run(p, self.progress, self.ckpt_path)
+        #: (frames, result) of this sitting's latest evaluation: the final evaluation reuses
+        #: it when no update came after it (the policy and the layouts are the same).
+        self._latest_evaluation: tuple[int, dict[str, float]] | None = None
         for hook in self.method.hooks:
             hook.setup(self.ctx.for_hook(hook))
         #: Method set-up (a teacher, demonstrations, pre-training) is not in fps or wall time.
@@ -170,7 +173,7 @@ class Trainer:
     def finish(self, sitting: Sitting) -> dict[str, Any]:
         """Final evaluation, last checkpoint, then ``summary.json`` (written last)."""
         cfg = self.cfg
-        final = self.evaluate()
+        final = self.final_evaluation()
         self._note_threshold(final["success_rate"])
         self.save_checkpoint()
         fps = (
@@ -232,9 +235,19 @@ class Trainer:
         self.model.train()
         return result
 
+    def final_evaluation(self) -> dict[str, float]:
+        """The evaluation of the trained policy: the periodic one of this last update when
+        there was one (a budget the evaluation period divides: the default's), since the
+        same greedy policy on the same layouts scores the same; otherwise a fresh one."""
+        latest = self._latest_evaluation
+        if latest is not None and latest[0] == self.progress.frames:
+            return latest[1]
+        return self.evaluate()
+
     def evaluation_row(self) -> dict[str, float]:
         """A greedy evaluation as metrics columns; notes the first frame reaching 0.9."""
         result = self.evaluate()
+        self._latest_evaluation = (self.progress.frames, result)
         self._note_threshold(result["success_rate"])
         return {
             "eval/success": result["success_rate"],
