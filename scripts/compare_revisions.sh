@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Proof that a refactor changed no number: train the same jobs at two git revisions and compare
-# their metrics.csv cell by cell (wall-clock time/ columns excepted).
+# their metrics.csv cell by cell (wall-clock time/ columns excepted) and their summary.json
+# entry by entry (clocks and rates excepted).
 # Usage: bash scripts/compare_revisions.sh OLD_REV NEW_REV [FRAMES] [TEACHER_FRAMES]
 # Each revision runs in its own worktree under /tmp/infodist-compare/<rev> with its own cache,
 # using this checkout's .venv; prints one line per job: identical, or the differing cells.
@@ -47,8 +48,13 @@ for seed in 0 1 2; do
   pairs+=("population-seed$seed" "runs/compare/population/sparse/multiroom_n2/default/seed$seed/metrics.csv")
 done
 $PY - "$base/$old" "$base/$new" "${pairs[@]}" <<'EOF'
-import csv, sys
+import csv, json, pathlib, sys
 old, new, *pairs = sys.argv[1:]
+# what a summary holds besides the clocks (wall, training and set-up time, rates)
+CLOCKS = {"wall_time_s", "train_time_s", "setup_time_s", "fps", "raw_env_fps", "fps_over_raw"}
+def summary(metrics_path):
+    data = json.loads(pathlib.Path(metrics_path).with_name("summary.json").read_text())
+    return {k: v for k, v in data.items() if k not in CLOCKS}
 def rows(path):
     with open(path, newline="") as handle:
         return [{k: v for k, v in r.items() if not k.startswith("time/")} for r in csv.DictReader(handle)]
@@ -58,4 +64,8 @@ for name, rel in zip(pairs[::2], pairs[1::2]):
     diff = [(i, k) for i, (x, y) in enumerate(zip(ra, rb)) for k in set(x) | set(y) if x.get(k) != y.get(k)]
     same = len(ra) == len(rb) and not diff
     print(f"{name}: {len(ra)} rows, {cells} cells, {'identical' if same else f'{len(diff)} differing cells (rows {len(ra)} v {len(rb)}), e.g. {diff[:3]}'}")
+    sa, sb = (summary(f"{root}/{rel}") for root in (old, new))
+    keys = sorted(set(sa) | set(sb))
+    differ = [k for k in keys if sa.get(k) != sb.get(k)]
+    print(f"{name} summary.json: {len(keys)} entries, {'identical' if not differ else f'differing: ' + ', '.join(f'{k} {sa.get(k)!r} v {sb.get(k)!r}' for k in differ)}")
 EOF
