@@ -15,6 +15,7 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig
 
+from infodist.devices import check_device
 from infodist.errors import ConfigError
 from infodist.loop.ppo_config import PPOConfig
 from infodist.runs.files import SOURCE_ENV
@@ -178,38 +179,6 @@ def cpp_compiler() -> str | None:
     """The C++ compiler torch.compile's CPU backend would find, if any."""
     names = [os.environ.get("CXX", ""), "g++", "c++", "clang++"]
     return next((path for name in names if name and (path := shutil.which(name))), None)
-
-
-def check_device(value: str) -> None:
-    """``value`` names a torch device this machine has, or a one-line ``ConfigError``."""
-    if value == "cpu":  # always there: the default's check imports no torch
-        return
-    import torch
-
-    try:
-        device = torch.device(value)
-    except (RuntimeError, TypeError):
-        raise ConfigError(
-            f"invalid value device={value!r}: device must be a torch device such as cpu, "
-            "cuda, cuda:1 or mps"
-        ) from None
-    available = {
-        "cpu": True,
-        "cuda": torch.cuda.is_available(),
-        "mps": torch.backends.mps.is_available(),
-    }.get(device.type, True)
-    if not available:
-        raise ConfigError(
-            f"invalid value device={value!r}: this machine has no {device.type} device "
-            "(torch.cuda.is_available() is False); use device=cpu"
-        )
-    if device.type == "cuda" and device.index is not None:
-        count = torch.cuda.device_count()
-        if device.index >= count:
-            raise ConfigError(
-                f"invalid value device={value!r}: this machine has {count} cuda device(s), "
-                f"cuda:0 to cuda:{count - 1}"
-            )
 
 
 def check_method_source_frames(value: Any) -> None:

@@ -136,7 +136,7 @@ def test_only_infodist_is_installed_and_the_top_level_folders_are_its_own():
 
 
 #: What the lowest layers may import of the project: each other, the errors, the run files.
-ENVS_MAY_IMPORT = ("infodist.envs", "infodist.errors")
+ENVS_MAY_IMPORT = ("infodist.envs", "infodist.errors", "infodist.devices")
 REPORT_SIDE = ("infodist.runs", "infodist.report")
 REPORT_MAY_IMPORT = ("infodist.runs", "infodist.errors", "infodist.cli", "infodist.report")
 COMMANDS = (

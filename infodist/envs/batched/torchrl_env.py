@@ -28,7 +28,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from infodist.config import check_device
+from infodist.devices import check_device
 from infodist.envs import NUM_ACTIONS
 from infodist.envs.batched.engine import BatchedEngine
 from infodist.envs.batched.layouts import LayoutStream, PartitionedStream
