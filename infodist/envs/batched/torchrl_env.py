@@ -39,19 +39,19 @@ from infodist.errors import ConfigError
 OFFPATH_VISITS_KEY = "offpath_visits"
 
 
+def _whole(value: Any, low: int) -> bool:
+    """``value`` is an integer (Python's or numpy's, not a bool) of at least ``low``."""
+    return not isinstance(value, bool) and isinstance(value, int | np.integer) and value >= low
+
+
 def check_arguments(num_envs: Any, seed: Any, device: Any, layout_workers: Any) -> None:
     """A one-line ``ConfigError`` naming the bad value and what is allowed (not an index
     error from deep inside the engine, or torch's assertion about a missing CUDA build)."""
-    whole = (int, np.integer)
-    if isinstance(num_envs, bool) or not isinstance(num_envs, whole) or num_envs < 1:
+    if not _whole(num_envs, 1):
         raise ConfigError(f"num_envs={num_envs!r}: the number of envs must be an integer >= 1")
-    if isinstance(seed, bool) or not isinstance(seed, whole) or seed < 0:
+    if not _whole(seed, 0):
         raise ConfigError(f"seed={seed!r}: the seed must be an integer >= 0")
-    if (
-        isinstance(layout_workers, bool)
-        or not isinstance(layout_workers, whole)
-        or layout_workers < 0
-    ):
+    if not _whole(layout_workers, 0):
         raise ConfigError(
             f"layout_workers={layout_workers!r}: the number of layout processes must be an "
             "integer >= 0 (0: generate in this process)"
