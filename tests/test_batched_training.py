@@ -7,6 +7,7 @@ import csv
 import os
 
 import numpy as np
+import pandas as pd
 import pytest
 import torch
 from omegaconf import open_dict
@@ -15,7 +16,7 @@ from infodist.config import compose
 from infodist.envs import make_batched_env
 from infodist.errors import ConfigError
 from infodist.loop.build import make_collector
-from infodist.loop.population import not_poolable
+from infodist.loop.population import PopulationTrainer, not_poolable
 from infodist.loop.ppo import EpochMinibatches
 from infodist.loop.tensor_rollout import TensorRollout
 from infodist.loop.trainer import Trainer
@@ -229,6 +230,62 @@ def test_batched_evaluation_scores_what_the_gym_evaluation_scores(make_cfg, teac
     assert evaluate_greedy_batched(hashed_tensor, name, 60, seed=3, device=DEVICE) == gym
     if name == "multiroom_n1":
         assert 0 < gym["success_rate"] < 1, gym
+
+
+@pytest.mark.parametrize("full_obs", [False, True])
+def test_runs_evaluated_in_one_engine_score_what_each_scores_alone(teacher, full_obs):
+    """``evaluate_greedy_batched_runs``: K policies, each on its own seed's layouts, in one
+    engine; run k's numbers equal its own evaluation's, for policies that differ (a trained
+    one, a hashed one, a constant one) so a run reading another's rows would show."""
+    from infodist.loop.evaluation import evaluate_greedy_batched, evaluate_greedy_batched_runs
+    from infodist.loop.policy import load_policy
+
+    trained = load_policy(teacher).act_tensor
+
+    def hashed(obs):
+        return torch.as_tensor(
+            hashed_actions(obs.cpu().numpy().astype(np.int64)), device=obs.device
+        )
+
+    def forward(obs):
+        return torch.full((len(obs),), 2, device=obs.device)
+
+    acts, seeds, name = [trained, hashed, forward], [3, 8, 5], "multiroom_n1"
+    if full_obs:  # the teacher reads the 7x7 view; on the full grid, the two others
+        acts = [forward, hashed]
+        seeds = seeds[1:]
+    together = evaluate_greedy_batched_runs(acts, name, 40, seeds, full_obs, DEVICE)
+    alone = [
+        evaluate_greedy_batched(act, name, 40, seed, full_obs, DEVICE)
+        for act, seed in zip(acts, seeds, strict=True)
+    ]
+    assert together == alone
+    assert len({result["mean_length"] for result in alone}) == len(alone)  # they differ
+
+
+def test_a_population_evaluates_its_runs_in_one_engine(tmp_path, monkeypatch):
+    """A batched population's periodic evaluations are one call for all runs (not one per
+    run), and every run's evaluation columns are those its solo run logs."""
+    from infodist.loop import evaluation, population
+    from tests.test_population import cfg_for
+
+    calls = []
+    together = evaluation.evaluate_greedy_batched_runs
+
+    def counted(acts, *args, **kwargs):
+        calls.append(len(acts))
+        return together(acts, *args, **kwargs)
+
+    monkeypatch.setattr(population, "evaluate_greedy_batched_runs", counted)
+    seeds = (0, 1, 2)
+    PopulationTrainer([cfg_for(tmp_path, "pop", s, BATCHED) for s in seeds]).train()
+    assert calls == [3, 3, 3]  # evaluations at 128, 256 and 384 frames; the final reuses 384
+    for seed in seeds:
+        Trainer(cfg_for(tmp_path, "solo", seed, BATCHED)).train()
+        columns = ["eval/success", "eval/return", "eval/length"]
+        pop = pd.read_csv(tmp_path / "pop" / str(seed) / "metrics.csv")[columns]
+        solo = pd.read_csv(tmp_path / "solo" / str(seed) / "metrics.csv")[columns]
+        assert pop.equals(solo)
 
 
 def test_a_batched_runs_ceiling_is_timed_on_the_engine(make_cfg, monkeypatch):

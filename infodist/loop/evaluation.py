@@ -7,7 +7,7 @@ depend on how many envs step in lockstep.
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import torch
@@ -90,7 +90,6 @@ def evaluation_layouts(env_name: str, seed: int, episodes: int) -> Layouts:
     return generate_seeds(layout_env(env_name), episode_seeds(seed, episodes))
 
 
-@torch.no_grad()
 def evaluate_greedy_batched(
     act: Callable[[torch.Tensor], torch.Tensor],
     env_name: str,
@@ -102,16 +101,37 @@ def evaluate_greedy_batched(
     """``evaluate_greedy`` on the batched engine: every episode at once, one env each, on the
     same layouts, so a greedy policy scores what it scores on the gym envs (a test checks
     it); ``act`` maps a batch of observations to actions on ``device``."""
-    stream = LayoutStream(env_name, seed)
-    stream.preload(evaluation_layouts(env_name, seed, episodes))
-    engine = BatchedEngine(stream, episodes, device)
+    return evaluate_greedy_batched_runs([act], env_name, episodes, [seed], full_obs, device)[0]
+
+
+@torch.no_grad()
+def evaluate_greedy_batched_runs(
+    acts: Sequence[Callable[[torch.Tensor], torch.Tensor]],
+    env_name: str,
+    episodes: int,
+    seeds: Sequence[int],
+    full_obs: bool = False,
+    device: torch.device | str = "cpu",
+) -> list[dict[str, float]]:
+    """:func:`evaluate_greedy_batched` of K policies, policy ``k`` on the layouts of
+    ``seeds[k]``, in one engine: run k's episodes are envs ``[k E, (k + 1) E)``, so a
+    population's evaluation steps the engine once per step, not once per run (on a GPU, K
+    times fewer small kernels). Each env's transitions do not depend on the others and each
+    policy sees its own ``[E, ...]`` rows, so run k scores exactly what it scores alone."""
+    stream = LayoutStream(env_name, seeds[0])
+    stream.preload(Layouts.concat([evaluation_layouts(env_name, s, episodes) for s in seeds]))
+    total = len(acts) * episodes
+    engine = BatchedEngine(stream, total, device)
     engine.reset()
     obs = engine.observe_full() if full_obs else engine.observe()
-    active = torch.ones(episodes, dtype=torch.bool, device=engine.device)
-    lengths = torch.zeros(episodes, dtype=torch.int64, device=engine.device)
-    successes = torch.zeros(episodes, dtype=torch.bool, device=engine.device)
+    active = torch.ones(total, dtype=torch.bool, device=engine.device)
+    lengths = torch.zeros(total, dtype=torch.int64, device=engine.device)
+    successes = torch.zeros(total, dtype=torch.bool, device=engine.device)
     while bool(active.any()):
-        result = engine.step(act(obs), full=full_obs, reset_done=False)
+        actions = [act(rows) for act, rows in zip(acts, obs.split(episodes), strict=True)]
+        result = engine.step(
+            actions[0] if len(actions) == 1 else torch.cat(actions), full=full_obs, reset_done=False
+        )
         lengths += active.long()
         successes |= active & result.terminated & (result.reward > 0)
         active &= ~(result.terminated | result.truncated)
@@ -120,9 +140,12 @@ def evaluate_greedy_batched(
     length, success = lengths.cpu().numpy(), successes.cpu().numpy()
     # The only reward is the goal's, 1 - 0.9 t / T: computed in float64 as minigrid does.
     returns = np.where(success, 1 - 0.9 * (length / engine.max_steps), 0.0)
-    return {
-        "success_rate": float(success.mean()),
-        "mean_return": float(returns.mean()),
-        "mean_length": float(length.mean()),
-        "episodes": int(episodes),
-    }
+    return [
+        {
+            "success_rate": float(success[rows].mean()),
+            "mean_return": float(returns[rows].mean()),
+            "mean_length": float(length[rows].mean()),
+            "episodes": int(episodes),
+        }
+        for rows in (slice(k * episodes, (k + 1) * episodes) for k in range(len(acts)))
+    ]

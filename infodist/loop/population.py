@@ -40,11 +40,13 @@ from infodist.errors import ConfigError
 from infodist.loop.allocator import keep_freed_memory
 from infodist.loop.build import env_seed, make_optimizer
 from infodist.loop.checkpoint import rng_state, set_rng_state
+from infodist.loop.evaluation import evaluate_greedy_batched_runs
 from infodist.loop.models import collection_critic
+from infodist.loop.policy import GreedyPolicy
 from infodist.loop.population_batched import BatchedPopulationRollout
 from infodist.loop.ppo import PPOConfig, make_gae, make_ppo_loss, minibatch_frames
 from infodist.loop.rollout import FastRollout, act_and_value, steps_envs_in_process
-from infodist.loop.run_io import batch_metrics, raw_env_rate
+from infodist.loop.run_io import Sitting, batch_metrics, raw_env_rate
 from infodist.loop.stacked import clip_grad_norm_per_run, network_leaves, stack_actor_critic
 from infodist.loop.trainer import Trainer
 
@@ -333,6 +335,31 @@ class PopulationTrainer:
             orders.append(torch.stack(draws[:-1]))
         return torch.stack(orders).to(self.params[0].device)
 
+    def evaluations_due(self, sittings: Sequence[Sitting], frames: int) -> list[dict | None]:
+        """The runs' periodic evaluations, played together where one is due at ``frames`` (the
+        runs share the schedule) on the batched engine: one engine for every run's episodes
+        (``evaluate_greedy_batched_runs``: each run's numbers are those it gets alone);
+        otherwise None per run (each run evaluates itself, as on the gym envs)."""
+        trainers = self.trainers
+        cfg = trainers[0].cfg
+        if cfg.env.get("backend", "gym") != "batched" or not sittings[0].eval_pending(frames):
+            return [None] * len(trainers)
+        policies = [GreedyPolicy(trainer.model) for trainer in trainers]
+        for trainer in trainers:
+            trainer.model.eval()
+        try:
+            return evaluate_greedy_batched_runs(
+                [policy.act_tensor for policy in policies],
+                cfg.env.name,
+                cfg.eval.episodes,
+                [int(trainer.cfg.seed) for trainer in trainers],
+                cfg.env.full_obs,
+                cfg.device,
+            )
+        finally:
+            for trainer in trainers:
+                trainer.model.train()
+
     # -- the loop ---------------------------------------------------------------------------
     def train(self) -> list[dict[str, Any]]:
         keep_freed_memory()
@@ -354,10 +381,12 @@ class PopulationTrainer:
                 rows = self.update(batches)
                 self._sync_runs()
                 updated = time.perf_counter()
-                for trainer, streams, sitting, batch, row in zip(
-                    trainers, self.streams, sittings, batches, rows, strict=True
-                ):
+                for trainer in trainers:
                     trainer.progress.advance(frames_per_batch)
+                evaluations = self.evaluations_due(sittings, first.progress.frames)
+                for trainer, streams, sitting, batch, row, evaluation in zip(
+                    trainers, self.streams, sittings, batches, rows, evaluations, strict=True
+                ):
                     row = {
                         "update": trainer.progress.updates,
                         "frames": trainer.progress.frames,
@@ -365,7 +394,9 @@ class PopulationTrainer:
                         **batch_metrics(batch),
                     }
                     with streams.active():
-                        trainer.end_iteration(sitting, row, collected - tick, updated - collected)
+                        trainer.end_iteration(
+                            sitting, row, collected - tick, updated - collected, evaluation
+                        )
             summaries = []
             for trainer, streams, sitting in zip(trainers, self.streams, sittings, strict=True):
                 with streams.active():

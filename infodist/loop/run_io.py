@@ -96,9 +96,13 @@ class Sitting:
         self.train_seconds += collect_s + update_s
         row["time/fps"] = (frames - self.start_frames) / self.train_seconds
 
+    def eval_pending(self, frames: int) -> bool:
+        """Whether :meth:`eval_due` will say True at ``frames`` (the schedule left as it is)."""
+        return bool(self.next_eval) and frames >= self.next_eval
+
     def eval_due(self, frames: int, every: int) -> bool:
         """True once per evaluation period (and moves the schedule on)."""
-        if not self.next_eval or frames < self.next_eval:
+        if not self.eval_pending(frames):
             return False
         self.next_eval = next_eval_frames(frames, every)
         return True

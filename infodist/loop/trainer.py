@@ -135,13 +135,20 @@ class Trainer:
         return {"update": self.progress.updates, "frames": self.progress.frames, **row}
 
     def end_iteration(
-        self, sitting: Sitting, row: dict[str, Any], collect_s: float, update_s: float
+        self,
+        sitting: Sitting,
+        row: dict[str, Any],
+        collect_s: float,
+        update_s: float,
+        evaluation: dict[str, float] | None = None,
     ) -> None:
-        """Timing, the periodic evaluation, the metrics row and the periodic checkpoint."""
+        """Timing, the periodic evaluation, the metrics row and the periodic checkpoint;
+        ``evaluation``: this iteration's evaluation where the caller has played it already
+        (a population evaluates all its runs at once), used if one is due."""
         frames = self.progress.frames
         sitting.time_iteration(row, frames, collect_s, update_s)
         if sitting.eval_due(frames, self.cfg.eval.every_frames):
-            row.update(self.evaluation_row())
+            row.update(self.evaluation_row(evaluation))
         row["time/wall"] = sitting.wall()
         sitting.logger.log(row)
         if checkpoint_due(self.progress.updates, self.cfg.checkpoint.every_updates):
@@ -244,9 +251,10 @@ class Trainer:
             return latest[1]
         return self.evaluate()
 
-    def evaluation_row(self) -> dict[str, float]:
-        """A greedy evaluation as metrics columns; notes the first frame reaching 0.9."""
-        result = self.evaluate()
+    def evaluation_row(self, result: dict[str, float] | None = None) -> dict[str, float]:
+        """A greedy evaluation (``result``, or one played now) as metrics columns; notes the
+        first frame reaching 0.9."""
+        result = result if result is not None else self.evaluate()
         self._latest_evaluation = (self.progress.frames, result)
         self._note_threshold(result["success_rate"])
         return {
