@@ -266,7 +266,7 @@ def test_runs_evaluated_in_one_engine_score_what_each_scores_alone(teacher, full
 def test_a_population_evaluates_its_runs_in_one_engine(tmp_path, monkeypatch):
     """A batched population's periodic evaluations are one call for all runs (not one per
     run), and every run's evaluation columns are those its solo run logs."""
-    from infodist.loop import evaluation, population
+    from infodist.loop import evaluation, trainer
     from tests.test_population import cfg_for
 
     calls = []
@@ -276,7 +276,7 @@ def test_a_population_evaluates_its_runs_in_one_engine(tmp_path, monkeypatch):
         calls.append(len(acts))
         return together(acts, *args, **kwargs)
 
-    monkeypatch.setattr(population, "evaluate_greedy_batched_runs", counted)
+    monkeypatch.setattr(trainer, "evaluate_greedy_batched_runs", counted)
     seeds = (0, 1, 2)
     PopulationTrainer([cfg_for(tmp_path, "pop", s, BATCHED) for s in seeds]).train()
     assert calls == [3, 3, 3]  # evaluations at 128, 256 and 384 frames; the final reuses 384

@@ -40,15 +40,13 @@ from infodist.errors import ConfigError
 from infodist.loop.allocator import keep_freed_memory
 from infodist.loop.build import env_seed, make_optimizer
 from infodist.loop.checkpoint import rng_state, set_rng_state
-from infodist.loop.evaluation import evaluate_greedy_batched_runs
 from infodist.loop.models import collection_critic
-from infodist.loop.policy import GreedyPolicy
 from infodist.loop.population_batched import BatchedPopulationRollout
 from infodist.loop.ppo import PPOConfig, make_gae, make_ppo_loss, minibatch_frames
 from infodist.loop.rollout import FastRollout, act_and_value, steps_envs_in_process
 from infodist.loop.run_io import Sitting, batch_metrics, raw_env_rate
 from infodist.loop.stacked import clip_grad_norm_per_run, network_leaves, stack_actor_critic
-from infodist.loop.trainer import Trainer
+from infodist.loop.trainer import Trainer, evaluate_on_engine
 
 #: ClipPPOLoss outputs a population run logs as its own (means over its minibatch).
 PER_RUN_LOSSES = ("loss_objective", "loss_critic", "loss_entropy")
@@ -337,28 +335,13 @@ class PopulationTrainer:
 
     def evaluations_due(self, sittings: Sequence[Sitting], frames: int) -> list[dict | None]:
         """The runs' periodic evaluations, played together where one is due at ``frames`` (the
-        runs share the schedule) on the batched engine: one engine for every run's episodes
-        (``evaluate_greedy_batched_runs``: each run's numbers are those it gets alone);
+        runs share the schedule) on the batched engine (``trainer.evaluate_on_engine``);
         otherwise None per run (each run evaluates itself, as on the gym envs)."""
         trainers = self.trainers
-        cfg = trainers[0].cfg
-        if cfg.env.get("backend", "gym") != "batched" or not sittings[0].eval_pending(frames):
+        batched = trainers[0].cfg.env.get("backend", "gym") == "batched"
+        if not batched or not sittings[0].eval_pending(frames):
             return [None] * len(trainers)
-        policies = [GreedyPolicy(trainer.model) for trainer in trainers]
-        for trainer in trainers:
-            trainer.model.eval()
-        try:
-            return evaluate_greedy_batched_runs(
-                [policy.act_tensor for policy in policies],
-                cfg.env.name,
-                cfg.eval.episodes,
-                [int(trainer.cfg.seed) for trainer in trainers],
-                cfg.env.full_obs,
-                cfg.device,
-            )
-        finally:
-            for trainer in trainers:
-                trainer.model.train()
+        return evaluate_on_engine(trainers)
 
     # -- the loop ---------------------------------------------------------------------------
     def train(self) -> list[dict[str, Any]]:

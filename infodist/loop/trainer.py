@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +24,7 @@ from tensordict import TensorDictBase
 from infodist.loop.allocator import keep_freed_memory
 from infodist.loop.build import Components, make_collector, make_components
 from infodist.loop.checkpoint import restore_run, run_state, save_run
-from infodist.loop.evaluation import evaluate_greedy, evaluate_greedy_batched
+from infodist.loop.evaluation import evaluate_greedy, evaluate_greedy_batched_runs
 from infodist.loop.hooks import TRAIN_MASK_KEY, RunProgress, TrainContext
 from infodist.loop.metrics import ExperimentLogger
 from infodist.loop.models import OBS_KEY, VALUE_KEY
@@ -49,6 +50,28 @@ def trainable_frames(batch: TensorDictBase) -> TensorDictBase:
     if TRAIN_MASK_KEY in batch:
         return batch[batch.get(TRAIN_MASK_KEY)]
     return batch
+
+
+def evaluate_on_engine(trainers: Sequence[Trainer]) -> list[dict[str, float]]:
+    """:meth:`Trainer.evaluate` of runs on the batched engine, all in one engine (a
+    population's runs share the task, the episode count and the device): each run's
+    greedy policy on its own evaluation layouts, scoring what it scores alone."""
+    cfg = trainers[0].cfg
+    acts = [GreedyPolicy(trainer.model).act_tensor for trainer in trainers]
+    for trainer in trainers:
+        trainer.model.eval()
+    try:
+        return evaluate_greedy_batched_runs(
+            acts,
+            cfg.env.name,
+            cfg.eval.episodes,
+            [int(trainer.cfg.seed) for trainer in trainers],
+            cfg.env.full_obs,
+            cfg.device,
+        )
+    finally:
+        for trainer in trainers:
+            trainer.model.train()
 
 
 class Trainer:
@@ -219,26 +242,18 @@ class Trainer:
     # -- evaluation and checkpoints ---------------------------------------------------------
     def evaluate(self) -> dict[str, float]:
         """Greedy success on fresh layouts (the evaluation seed stream of ``cfg.seed``)."""
-        cfg, policy = self.cfg, GreedyPolicy(self.model)
-        self.model.eval()
+        cfg = self.cfg
         if cfg.env.get("backend", "gym") == "batched":
-            result = evaluate_greedy_batched(
-                policy.act_tensor,
-                cfg.env.name,
-                cfg.eval.episodes,
-                cfg.seed,
-                cfg.env.full_obs,
-                cfg.device,
-            )
-        else:
-            result = evaluate_greedy(
-                policy.act,
-                cfg.env.name,
-                cfg.eval.episodes,
-                cfg.seed,
-                cfg.env.full_obs,
-                cfg.eval.num_envs,
-            )
+            return evaluate_on_engine([self])[0]
+        self.model.eval()
+        result = evaluate_greedy(
+            GreedyPolicy(self.model).act,
+            cfg.env.name,
+            cfg.eval.episodes,
+            cfg.seed,
+            cfg.env.full_obs,
+            cfg.eval.num_envs,
+        )
         self.model.train()
         return result
 
