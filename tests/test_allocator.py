@@ -23,12 +23,12 @@ encoder = stack_networks([ConvEncoder((7, 7, 3)) for _ in range(4)])
 obs = torch.randint(0, 6, (4, 256, 7, 7, 3), dtype=torch.uint8)
 def step():
     encoder(obs).square().mean().backward()
-for _ in range(3):
+for _ in range(10):
     step()
 before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-for _ in range(20):
+for _ in range(50):
     step()
-print(applied, (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) // 20)
+print(applied, (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) // 50)
 """
 
 
@@ -47,9 +47,10 @@ def test_freed_blocks_are_reused_instead_of_faulted_in_again():
     assert applied == "True"
     opted_out, default = faults(keep=False)
     assert opted_out == "False"
-    # measured: 80-490 faults a step by default, 0-21 kept
-    assert kept < 40, kept
-    assert default > 3 * max(kept, 10), (kept, default)
+    # Measured (50 steps after 10 of warm-up): 150-320 faults a step by default, 0-2 kept.
+    # Kept steps fault now and then (a one-off 30-360 page spike), and more often on a busy
+    # machine, so the test compares the two settings rather than bounding the kept count.
+    assert default > 5 * max(kept, 10), (kept, default)
 
 
 def test_the_setting_is_applied_once_per_process(monkeypatch):
