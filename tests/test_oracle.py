@@ -1,8 +1,6 @@
-"""The exact oracle: its plans replay in the simulator, are optimal, and are cheap to compute."""
+"""The exact oracle: its plans replay in the simulator and are optimal (speed: bench_oracle)."""
 
 from __future__ import annotations
-
-import time
 
 import gymnasium as gym
 import numpy as np
@@ -195,19 +193,6 @@ def test_plan_respects_max_steps() -> None:
     assert len(shortest_actions(env, max_steps=length)) == length
     with pytest.raises(NoPlanError, match=f"within {length - 1} steps"):
         shortest_actions(env, max_steps=length - 1)
-
-
-def test_oracle_is_fast() -> None:
-    """Well under the 100 ms per episode budget (measured ~0.1-0.3 ms on one shared core)."""
-    for name in ENV_NAMES:
-        env = make_env(name)
-        elapsed = 0.0
-        for seed in range(20):
-            env.reset(seed=seed)
-            start = time.perf_counter()
-            shortest_actions(env)
-            elapsed += time.perf_counter() - start
-        assert elapsed / 20 < 0.02, f"{name}: {elapsed / 20 * 1e3:.1f} ms per plan"
 
 
 @pytest.mark.parametrize("name", ENV_NAMES)

@@ -64,3 +64,15 @@ def test_make_bench_times_a_whole_sweep_against_plain_minigrid(tmp_path):
     assert "| sweep: plain-minigrid" in table
     assert "| sweep: a whole 8-seed sweep (`hydra/launcher=population`), wall clock |" in table
     assert "x plain minigrid's random-action rate on the same cores" in table
+
+
+@pytest.mark.slow
+def test_the_oracle_bench_times_every_task_against_its_budget(capsys):
+    """``scripts.bench_oracle`` (the oracle's timing goal, kept out of the fast tests)."""
+    from infodist.envs import ENV_NAMES
+    from scripts.bench_oracle import main
+
+    assert main(["--layouts", "3", "--repeats", "1"]) == 0
+    table = capsys.readouterr().out
+    for task in ENV_NAMES:
+        assert f"| {task} |" in table
