@@ -63,7 +63,9 @@ for name, rel in zip(pairs[::2], pairs[1::2]):
     cells = sum(len(r) for r in ra)
     diff = [(i, k) for i, (x, y) in enumerate(zip(ra, rb)) for k in set(x) | set(y) if x.get(k) != y.get(k)]
     same = len(ra) == len(rb) and not diff
-    print(f"{name}: {len(ra)} rows, {cells} cells, {'identical' if same else f'{len(diff)} differing cells (rows {len(ra)} v {len(rb)}), e.g. {diff[:3]}'}")
+    columns = sorted({k for _, k in diff})  # which columns differ, and which exist at one side only
+    only = sorted(set(rb[0]) ^ set(ra[0])) if ra and rb else []
+    print(f"{name}: {len(ra)} rows, {cells} cells, {'identical' if same else f'{len(diff)} differing cells (rows {len(ra)} v {len(rb)}), e.g. {diff[:3]}; columns {columns}; at one revision only {only}'}")
     sa, sb = (summary(f"{root}/{rel}") for root in (old, new))
     keys = sorted(set(sa) | set(sb))
     differ = [k for k in keys if sa.get(k) != sb.get(k)]

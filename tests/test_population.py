@@ -56,13 +56,18 @@ def metrics(tmp_path, tag: str, seed: int) -> pd.DataFrame:
 
 
 def assert_same_run(solo: pd.DataFrame, pop: pd.DataFrame) -> None:
-    """Episodes, evaluations: identical; losses and norms: equal to float rounding (the
-    objective is a mean of near-cancelling terms, ~1e-4 here: absolute tolerance 1e-6)."""
+    """The same columns in the same order; episodes, evaluations: identical; every PPO
+    column (losses, norm, and each run's own diagnostics: KL, clip fractions, ESS, ratios,
+    explained variance) equal to float rounding (the objective is a mean of near-cancelling
+    terms, ~1e-4 here: absolute tolerance 1e-6)."""
+    assert list(solo.columns) == list(pop.columns)
     assert list(solo["update"]) == list(pop["update"])
     exact = [c for c in solo if c.startswith(("train/", "eval/")) or c in ("update", "frames")]
     pd.testing.assert_frame_equal(solo[exact], pop[exact])
-    for column in ("ppo/loss_objective", "ppo/loss_critic", "ppo/entropy", "ppo/grad_norm"):
-        np.testing.assert_allclose(pop[column], solo[column], rtol=1e-4, atol=1e-6)
+    ppo = [c for c in solo if c.startswith("ppo/")]
+    assert {"ppo/kl_approx", "ppo/clip_fraction", "ppo/explained_variance"} <= set(ppo)
+    for column in ppo:
+        np.testing.assert_allclose(pop[column], solo[column], rtol=1e-4, atol=1e-6, err_msg=column)
 
 
 def test_population_runs_are_their_solo_runs(tmp_path):
@@ -298,10 +303,6 @@ def test_population_launcher_sweep_equals_the_basic_launchers(tmp_path):
     assert out["basic"].keys() == out["population"].keys() and len(out["basic"]) == 4
     for run, solo in out["basic"].items():
         assert_same_run(solo, out["population"][run])
-
-
-def test_population_module_documents_what_it_does_not_log():
-    assert "clip fraction" in population.__doc__
 
 
 @pytest.mark.skipif("forkserver" not in get_all_start_methods(), reason="no fork server here")

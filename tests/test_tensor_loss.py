@@ -85,6 +85,46 @@ def test_a_stacked_population_loss_is_clip_ppo_loss_bit_for_bit(normalize):
     assert loss(batch)["loss_objective"].shape == (3, 40)
 
 
+@pytest.mark.parametrize("normalize", [False, True], ids=["raw-advantage", "per-run-normalized"])
+def test_a_population_loss_logs_each_runs_own_diagnostics(normalize):
+    """``run_dims=1``: every diagnostic is a ``[K]`` vector whose entry k is what run k's
+    solo loss logs on run k's rows, while the losses stay ClipPPOLoss's (those of every
+    run's solo loss, row by row)."""
+    torch.manual_seed(0)
+    models = [make_actor_critic((7, 7, 3), 7) for _ in range(3)]
+    ppo = PPOConfig(normalize_advantage=normalize)
+    stacked = make_ppo_loss(
+        stack_actor_critic(models, (7, 7, 3), 7),
+        ppo,
+        reduction="none",
+        normalize_advantage_exclude_dims=(0,),
+        run_dims=1,
+    )
+    rows = [spread_minibatch(40, seed) for seed in range(3)]
+    ours = stacked(torch.stack(rows))
+    solos = [
+        make_ppo_loss(model, ppo, reduction="none")(row)
+        for model, row in zip(models, rows, strict=True)
+    ]
+    diagnostics = [key for key in solos[0].keys() if not key.startswith("loss_")]  # noqa: SIM118
+    assert {"kl_approx", "clip_fraction", "explained_variance", "ESS", "entropy"} <= set(
+        diagnostics
+    )
+    assert list(ours.keys()) == list(solos[0].keys())
+    for key in diagnostics:
+        assert ours[key].shape == (3,), key
+        expected = torch.stack([solo[key].reshape(()) for solo in solos])
+        torch.testing.assert_close(ours[key], expected, rtol=1e-6, atol=1e-7, msg=key)
+    for key in ("loss_objective", "loss_critic", "loss_entropy"):
+        expected = torch.stack([solo[key] for solo in solos])
+        torch.testing.assert_close(ours[key], expected, rtol=1e-5, atol=1e-7, msg=key)
+
+
+def test_run_dims_other_than_one_run_or_a_population_are_refused():
+    with pytest.raises(ValueError, match="run_dims=2"):
+        make_ppo_loss(make_actor_critic((7, 7, 3), 7), PPOConfig(), run_dims=2)
+
+
 def test_the_state_dict_is_clip_ppo_losss():
     """Checkpoints and optimiser groups see the parameters once, under ClipPPOLoss's names."""
     torch.manual_seed(0)

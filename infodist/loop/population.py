@@ -18,9 +18,10 @@ the report cannot tell which it was. Per run the loss is its own minibatch mean
 (``normalize_advantage_exclude_dims``) and gradients are clipped per run, so each run's
 update is its solo update up to float summation order (``tests/test_population.py``).
 
-Logged per run: the three loss terms, the entropy and the gradient norm. TorchRL computes
-its diagnostics (clip fraction, KL, ESS, explained variance) over the whole stacked
-minibatch, so a population run does not log them.
+Logged per run: what its solo run logs, the three loss terms, the gradient norm and the
+loss's diagnostics (entropy, clip fractions, KL, ESS, ratios, explained variance), each
+over the run's own rows of the minibatch (``TensorClipPPOLoss(run_dims=1)``; TorchRL's
+``ClipPPOLoss`` would reduce them over the whole stacked minibatch, mixing the runs).
 """
 
 from __future__ import annotations
@@ -50,6 +51,16 @@ from infodist.loop.trainer import Trainer, evaluate_on_engine
 
 #: ClipPPOLoss outputs a population run logs as its own (means over its minibatch).
 PER_RUN_LOSSES = ("loss_objective", "loss_critic", "loss_entropy")
+
+
+def per_run_diagnostics(losses: TensorDictBase, k_runs: int) -> list[str]:
+    """The loss's logged entries that are per run (shape ``[K]``), in its order: what a
+    solo run logs besides its losses (``ppo_update`` logs every scalar entry)."""
+    return [
+        key
+        for key, value in losses.items()
+        if not key.startswith("loss_") and value.shape == (k_runs,)
+    ]
 
 
 class RunStreams:
@@ -171,6 +182,7 @@ class PopulationTrainer:
             self.ppo,
             reduction="none",
             normalize_advantage_exclude_dims=(0,),
+            run_dims=1,
         )
         self.optimizer = make_optimizer(self.loss_module, self.ppo)
         self.params = list(self.optimizer.param_groups[0]["params"])
@@ -292,13 +304,18 @@ class PopulationTrainer:
         orders = self._minibatch_orders(flat.shape[1])
         take = RunFrames(flat)
         size = self.ppo.minibatch_size
-        sums = torch.zeros(len(PER_RUN_LOSSES) + 1, k_runs, device=self.params[0].device)
+        losses_kept = len(PER_RUN_LOSSES)
+        keys: list[str] = []  # the logged entries: the loss terms, then its diagnostics
+        sums: torch.Tensor | None = None  # [len(keys) + 1 (the norm), K]
         count = 0
         minibatches = -(-batches[0].numel() // size)
         for epoch in range(self.ppo.epochs):
             for m in range(minibatches):
                 rows = orders[:, epoch, m * size : (m + 1) * size]
                 losses = self.loss_module(take(rows))
+                if sums is None:
+                    keys = [*PER_RUN_LOSSES, *per_run_diagnostics(losses, k_runs)]
+                    sums = torch.zeros(len(keys) + 1, k_runs, device=self.params[0].device)
                 per_run = torch.stack(
                     [losses[key].reshape(k_runs, -1).mean(-1) for key in PER_RUN_LOSSES]
                 )
@@ -306,17 +323,16 @@ class PopulationTrainer:
                 per_run.sum().backward()
                 norms = clip_grad_norm_per_run(self.params, self.ppo.max_grad_norm)
                 self.optimizer.step()
-                sums[:-1] += per_run.detach()
+                sums[:losses_kept] += per_run.detach()
+                if len(keys) > losses_kept:
+                    sums[losses_kept:-1] += torch.stack([losses[key] for key in keys[losses_kept:]])
                 sums[-1] += norms
                 count += 1
-        means = (sums / count).tolist()
-        rows = []
-        for k in range(k_runs):
-            row = {f"ppo/{key}": means[i][k] for i, key in enumerate(PER_RUN_LOSSES)}
-            if self.ppo.entropy_coef:
-                row["ppo/entropy"] = -row["ppo/loss_entropy"] / self.ppo.entropy_coef
-            row["ppo/grad_norm"] = means[-1][k]
-            rows.append(row)
+        assert sums is not None  # an update has at least one minibatch
+        means = dict(zip([*keys, "grad_norm"], (sums / count).tolist(), strict=True))
+        # a solo run's column order: the loss's entries as it writes them, then the norm
+        order = [key for key in losses.keys() if key in means] + ["grad_norm"]  # noqa: SIM118
+        rows = [{f"ppo/{key}": means[key][k] for key in order} for k in range(k_runs)]
         return rows
 
     def _minibatch_orders(self, frames: int) -> torch.Tensor:

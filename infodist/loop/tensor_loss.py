@@ -12,6 +12,12 @@ ClipPPOLoss's bit for bit (``tests/test_tensor_loss.py``). Where a loss is confi
 what that path computes (functional parameters, a target actor, an importance-ratio cap,
 per-head entropy coefficients, separate losses, advantage normalisation by a ``ValueNorm``,
 no advantage in the batch), the forward is ClipPPOLoss's own.
+
+``run_dims=1`` is a stacked population's loss (``infodist.loop.population``): its minibatch
+is ``[K, B]``, one row per run, and its diagnostics (clip fractions, KL, entropy, ESS,
+ratios, explained variance) are each run's own, shape ``[K]``, each what the run's solo
+loss logs on its own rows. ClipPPOLoss reduces them over the whole stacked minibatch, which
+mixes the runs. The losses and gradients are the same either way.
 """
 
 from __future__ import annotations
@@ -35,9 +41,21 @@ class TensorClipPPOLoss(ClipPPOLoss):
     ``critic_network``, kept outside the module tree so nothing is registered twice.
     """
 
-    def __init__(self, *args: Any, networks: ActorCriticNetworks | None, **kwargs: Any) -> None:
+    def __init__(
+        self, *args: Any, networks: ActorCriticNetworks | None, run_dims: int = 0, **kwargs: Any
+    ) -> None:
         super().__init__(*args, **kwargs)
         self.__dict__["_networks"] = networks  # not a submodule: no second parameter path
+        if run_dims not in (0, 1):
+            raise ValueError(f"run_dims={run_dims!r}: 0 (one run) or 1 (a stacked population)")
+        self.run_dims = run_dims
+
+    def _mean(self, x: torch.Tensor) -> torch.Tensor:
+        """A diagnostic's mean: over the minibatch, or over each run's row of it."""
+        return x.flatten(self.run_dims).mean(-1) if self.run_dims else x.mean()
+
+    def _max(self, x: torch.Tensor) -> torch.Tensor:
+        return x.flatten(self.run_dims).amax(-1) if self.run_dims else x.max()
 
     def tensor_path(self, tensordict: TensorDictBase) -> bool:
         """Whether this forward computes on tensors; otherwise ClipPPOLoss's runs."""
@@ -77,30 +95,31 @@ class TensorClipPPOLoss(ClipPPOLoss):
                 "(one advantage per action, with a trailing dim of 1)"
             )
         kl_approx = (prev_log_prob - log_prob).unsqueeze(-1)
-        with torch.no_grad():  # ESS, for logging, over dim 0 as ClipPPOLoss computes it
+        frames = self.run_dims  # the minibatch's frame dim
+        with torch.no_grad():  # ESS, for logging, over the frames as ClipPPOLoss computes it
             lw = log_weight.squeeze(-1)
-            ess = (2 * lw.logsumexp(0) - (2 * lw).logsumexp(0)).exp()
+            ess = (2 * lw.logsumexp(frames) - (2 * lw).logsumexp(frames)).exp()
         gain1 = log_weight.exp() * advantage
         log_weight_clip = log_weight.clamp(*self._clip_bounds)
-        clip_fraction = (log_weight_clip != log_weight).to(log_weight.dtype).mean()
+        clip_fraction = self._mean((log_weight_clip != log_weight).to(log_weight.dtype))
         gain2 = log_weight_clip.exp() * advantage
         gain = torch.stack([gain1, gain2], -1).min(dim=-1).values
         out = TensorDict({"loss_objective": -gain})
         out.set("clip_fraction", clip_fraction)
-        out.set("kl_approx", kl_approx.detach().mean())
+        out.set("kl_approx", self._mean(kl_approx.detach()))
         if self.entropy_bonus:
             clamped = log_pmf.clamp(min=torch.finfo(log_pmf.dtype).min)
             entropy = -(clamped * torch.softmax(log_pmf, dim=-1)).sum(-1).unsqueeze(-1)
-            out.set("entropy", entropy.detach().mean())
+            out.set("entropy", self._mean(entropy.detach()))
             out.set("loss_entropy", -self.entropy_coeff * entropy)
         if self._has_critic:
             state_value = nets.critic_value(nets.critic_features(embedding))
             self._critic_entries(tensordict, state_value, out)
-        out.set("ESS", ess / log_weight.shape[0])
+        out.set("ESS", ess / log_weight.shape[frames])
         with torch.no_grad():
             ratio = log_weight.exp()
-            out.set("max_ratio", ratio.max())
-            out.set("mean_ratio", ratio.mean())
+            out.set("max_ratio", self._max(ratio))
+            out.set("mean_ratio", self._mean(ratio))
         return out.named_apply(
             lambda name, value: (
                 self._reduce_loss(value, tensordict).squeeze(-1)
@@ -122,7 +141,7 @@ class TensorClipPPOLoss(ClipPPOLoss):
             pre_clipped = state_value - old_value
             clipped = pre_clipped.clamp(-self.clip_value, self.clip_value)
             with torch.no_grad():
-                value_clip_fraction = (pre_clipped != clipped).to(state_value.dtype).mean()
+                value_clip_fraction = self._mean((pre_clipped != clipped).to(state_value.dtype))
             clipped_loss = distance_loss(
                 target, old_value + clipped, loss_function=self.loss_critic_type
             )
@@ -132,7 +151,9 @@ class TensorClipPPOLoss(ClipPPOLoss):
             out.set("value_clip_fraction", value_clip_fraction)
         if self.log_explained_variance:
             with torch.no_grad():
-                residual = torch.var(target - state_value, correction=0, dim=0)
-                total = torch.var(target, correction=0, dim=0)
+                frames = self.run_dims
+                residual = torch.var(target - state_value, correction=0, dim=frames)
+                total = torch.var(target, correction=0, dim=frames)
                 eps = torch.finfo(target.dtype).eps
-                out.set("explained_variance", 1.0 - residual / (total + eps))
+                explained = 1.0 - residual / (total + eps)
+                out.set("explained_variance", explained.flatten() if frames else explained)
