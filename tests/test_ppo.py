@@ -205,3 +205,42 @@ def test_minibatches_leave_out_next_unless_the_loss_reads_it():
     assert set(minibatch_frames(batch, loss).keys()) == set(batch.keys()) - {"next", "embedding"}
     loss.reads_next = True
     assert "next" in minibatch_frames(batch, loss).keys()  # noqa: SIM118
+
+
+def test_the_update_reads_its_metrics_once_and_sums_them_as_python_floats(monkeypatch):
+    """``ppo_update`` sums the logged entries on the device: one read per entry per update
+    (a read per minibatch is a host sync each on a GPU), and the same means, bit for bit,
+    as summing ``float(value)`` minibatch by minibatch."""
+    from infodist.loop.build import make_optimizer
+    from infodist.loop.ppo import EpochMinibatches, ppo_update
+
+    cfg = PPOConfig(epochs=2, minibatch_size=16)
+
+    def update(reference: bool) -> tuple[dict[str, float], int]:
+        torch.manual_seed(0)
+        loss = make_ppo_loss(make_actor_critic((7, 7, 3), 7), cfg)
+        optimizer, buffer, batch = make_optimizer(loss, cfg), EpochMinibatches(16), minibatch()
+        if reference:  # the per-minibatch float() sums this replaced
+            buffer.load(minibatch_frames(batch, loss))
+            sums: dict[str, float] = {}
+            for _ in range(cfg.epochs * 4):
+                losses = loss(buffer.sample())
+                optimizer.zero_grad(set_to_none=True)
+                loss_total(losses).backward()
+                norm = torch.nn.utils.clip_grad_norm_(list(loss.parameters()), cfg.max_grad_norm)
+                optimizer.step()
+                for key, value in [*losses.items(), ("grad_norm", norm)]:
+                    if value.numel() == 1:
+                        sums[f"ppo/{key}"] = sums.get(f"ppo/{key}", 0.0) + float(value)
+            return {key: value / (cfg.epochs * 4) for key, value in sums.items()}, 0
+        reads = []
+        real = torch.Tensor.__float__
+        monkeypatch.setattr(torch.Tensor, "__float__", lambda t: reads.append(1) or real(t))
+        metrics = ppo_update(batch, loss, optimizer, buffer, cfg)
+        monkeypatch.undo()
+        return metrics, len(reads)
+
+    expected, _ = update(reference=True)
+    metrics, reads = update(reference=False)
+    assert metrics == expected  # exact
+    assert reads == len(metrics)

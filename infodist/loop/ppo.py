@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections import defaultdict
 from typing import Any
 
 import torch
@@ -138,9 +137,13 @@ def ppo_update(
     buffer: EpochMinibatches,
     cfg: PPOConfig,
 ) -> dict[str, float]:
-    """``cfg.epochs`` passes of minibatch SGD on one collected batch; returns mean metrics."""
+    """``cfg.epochs`` passes of minibatch SGD on one collected batch; returns mean metrics.
+
+    The metrics are summed on the loss's device in float64 and read once per update: a
+    ``float()`` per entry per minibatch would wait for the device a dozen times a minibatch
+    (the same sums as Python floats would give, bit for bit)."""
     buffer.load(minibatch_frames(batch.reshape(-1), loss_module))
-    sums: dict[str, float] = defaultdict(float)
+    sums: dict[str, torch.Tensor] = {}
     count = 0
     # Each parameter group is clipped on its own (ITER clips teacher and student apart).
     groups = [group["params"] for group in optimizer.param_groups]
@@ -158,7 +161,13 @@ def ppo_update(
             optimizer.step()
             for key, value in losses.items():
                 if value.numel() == 1:
-                    sums[f"ppo/{key}"] += float(value.detach())
-            sums["ppo/grad_norm"] += float(grad_norm)
+                    add_metric(sums, f"ppo/{key}", value)
+            add_metric(sums, "ppo/grad_norm", grad_norm)
             count += 1
-    return {key: value / count for key, value in sums.items()}
+    return {key: float(value) / count for key, value in sums.items()}
+
+
+def add_metric(sums: dict[str, torch.Tensor], key: str, value: torch.Tensor) -> None:
+    """``sums[key] += value`` in float64 on the value's device (no host sync)."""
+    # from 0.0, as a Python sum starts: 0.0 + -0.0 is 0.0
+    sums[key] = sums.get(key, 0.0) + value.detach().reshape(()).double()
