@@ -304,18 +304,14 @@ class PopulationTrainer:
         orders = self._minibatch_orders(flat.shape[1])
         take = RunFrames(flat)
         size = self.ppo.minibatch_size
-        losses_kept = len(PER_RUN_LOSSES)
-        keys: list[str] = []  # the logged entries: the loss terms, then its diagnostics
-        sums: torch.Tensor | None = None  # [len(keys) + 1 (the norm), K]
+        diagnostics: list[str] = []  # what the loss logs per run besides its losses
+        sums: torch.Tensor | None = None  # [losses, diagnostics, the norm] x K
         count = 0
         minibatches = -(-batches[0].numel() // size)
         for epoch in range(self.ppo.epochs):
             for m in range(minibatches):
                 rows = orders[:, epoch, m * size : (m + 1) * size]
                 losses = self.loss_module(take(rows))
-                if sums is None:
-                    keys = [*PER_RUN_LOSSES, *per_run_diagnostics(losses, k_runs)]
-                    sums = torch.zeros(len(keys) + 1, k_runs, device=self.params[0].device)
                 per_run = torch.stack(
                     [losses[key].reshape(k_runs, -1).mean(-1) for key in PER_RUN_LOSSES]
                 )
@@ -323,13 +319,16 @@ class PopulationTrainer:
                 per_run.sum().backward()
                 norms = clip_grad_norm_per_run(self.params, self.ppo.max_grad_norm)
                 self.optimizer.step()
-                sums[:losses_kept] += per_run.detach()
-                if len(keys) > losses_kept:
-                    sums[losses_kept:-1] += torch.stack([losses[key] for key in keys[losses_kept:]])
-                sums[-1] += norms
+                if sums is None:
+                    diagnostics = per_run_diagnostics(losses, k_runs)
+                    sums = per_run.new_zeros(len(PER_RUN_LOSSES) + len(diagnostics) + 1, k_runs)
+                sums += torch.stack(
+                    [*per_run.detach(), *(losses[key] for key in diagnostics), norms]
+                )
                 count += 1
         assert sums is not None  # an update has at least one minibatch
-        means = dict(zip([*keys, "grad_norm"], (sums / count).tolist(), strict=True))
+        keys = [*PER_RUN_LOSSES, *diagnostics, "grad_norm"]
+        means = dict(zip(keys, (sums / count).tolist(), strict=True))
         # a solo run's column order: the loss's entries as it writes them, then the norm
         order = [key for key in losses.keys() if key in means] + ["grad_norm"]  # noqa: SIM118
         rows = [{f"ppo/{key}": means[key][k] for key in order} for k in range(k_runs)]
