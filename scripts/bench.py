@@ -210,8 +210,10 @@ def measure_population(
 
 def measure_whole_sweep(env: str, seeds: int, frames_per_run: int) -> float:
     """The whole sweep as a user types it: ``seeds`` default runs on ``env`` through
-    ``hydra/launcher=population`` (planning, the workers' imports, training, the final
-    evaluations): every run's trained frames over the command's wall clock."""
+    ``hydra/launcher=population`` (planning, the workers' imports, each population's
+    raw-rate reading, training, the final evaluations; until 2026-12-24 it passed
+    ``raw_fps_frames=0``, which a user does not): every run's trained frames over the
+    command's wall clock."""
     import tempfile
 
     with tempfile.TemporaryDirectory() as root:
@@ -225,8 +227,7 @@ def measure_whole_sweep(env: str, seeds: int, frames_per_run: int) -> float:
             f"env={env}",
             "seed=" + ",".join(str(seed) for seed in range(seeds)),
             f"total_frames={frames_per_run}",
-            "progress=false",
-            "raw_fps_frames=0",
+            "progress=false",  # a log, not a bar; every other setting is the default's
             f"cache_dir={root}/cache",
             f"hydra.sweep.dir={root}/sweep",
         ]
@@ -583,7 +584,8 @@ def main(argv: list[str] | None = None) -> int:
             lines += [
                 "",
                 f"The whole sweep ({args.sweep_frames:,} frames per run) counts everything a user"
-                " waits for: planning, the workers' imports, training and the final evaluations"
+                " waits for: planning, the workers' imports, each population's raw-rate reading"
+                " (`raw_fps_frames`), training and the final evaluations"
                 f"; it ran at {results[SWEEP_WHOLE]['fps'] / plain:.2f}x plain minigrid's"
                 " random-action rate on the same cores (issue 27's target: 2.0x).",
             ]

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Wall clock of a whole sweep as a user runs it: 8 default M1 seeds through
-# hydra/launcher=population (planning, training, final evaluations), per backend; trained
-# frames per wall second. Compare with the raw rows of `make bench` (plain minigrid on the
+# hydra/launcher=population (planning, each population's raw-rate reading, training, final
+# evaluations; only progress=false added), per backend; trained frames per wall second. Compare with the raw rows of `make bench` (plain minigrid on the
 # same cores) measured in the same sitting.
 # Usage: bash scripts/time_sweep.sh [FRAMES] [BACKENDS]   (defaults: 102400 "gym batched")
 # A backend "compiled" is env.backend=batched compile_env=true (each population process
@@ -15,7 +15,7 @@ for backend in $backends; do
   [ "$backend" = compiled ] && options=(env.backend=batched compile_env=true)
   start=$(date +%s.%N)
   $PY -m infodist.train -m hydra/launcher=population method=sparse seed=0,1,2,3,4,5,6,7 \
-    total_frames="$frames" "${options[@]}" progress=false raw_fps_frames=0 \
+    total_frames="$frames" "${options[@]}" progress=false \
     cache_dir="$root/cache" hydra.sweep.dir="$root/$backend" > "$root/$backend.log" 2>&1
   end=$(date +%s.%N)
   grep -h "groups" "$root/$backend.log" | tail -1 || true

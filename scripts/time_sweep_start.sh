@@ -15,7 +15,7 @@ for repeat in $(seq "$repeats"); do
     root=$(mktemp -d)
     start=$(date +%s.%N)
     (cd "$checkout" && $PY -m infodist.train -m hydra/launcher=population method=sparse \
-      seed=0,1,2,3,4,5,6,7 total_frames=4096 progress=false raw_fps_frames=0 \
+      seed=0,1,2,3,4,5,6,7 total_frames=4096 progress=false \
       cache_dir="$root/cache" hydra.sweep.dir="$root/sweep" > "$root/log" 2>&1)
     $PY - "$root" "$start" "$checkout" "$repeat" <<'PYEOF'
 import pathlib, sys
