@@ -28,7 +28,9 @@ before=$(raw_rate)
 echo "plain minigrid $before frames/s"
 for round in $(seq "$rounds"); do
   for checkout in "${checkouts[@]}"; do
-    line=$(cd "$checkout" && PY=$PY bash "$here/scripts/time_sweep.sh" 102400 batched | tail -1)
+    out=$(cd "$checkout" && PY=$PY bash "$here/scripts/time_sweep.sh" 102400 batched)
+    line=$(echo "$out" | tail -1)
+    echo "round $round: $checkout: $(echo "$out" | grep "sitting opened" | sed 's/^batched: //')"
     after=$(raw_rate)
     rate=$(echo "$line" | sed -E 's/.*= ([0-9,]+) trained.*/\1/' | tr -d ,)
     ratio=$(awk -v a="$rate" -v b="$before" -v c="$after" 'BEGIN { printf "%.2f", 2 * a / (b + c) }')

@@ -22,9 +22,21 @@ for backend in $backends; do
   $PY - "$root/$backend" "$backend" "$start" "$end" <<'PYEOF'
 import json, pathlib, sys
 root, backend, start, end = sys.argv[1], sys.argv[2], float(sys.argv[3]), float(sys.argv[4])
-summaries = [json.loads(p.read_text()) for p in pathlib.Path(root).rglob("summary.json")]
+paths = list(pathlib.Path(root).rglob("summary.json"))
+summaries = [json.loads(p.read_text()) for p in paths]
 frames, wall = sum(s["frames"] for s in summaries), end - start
 evals = sum(s["wall_time_s"] - s["train_time_s"] for s in summaries) / max(1, len(summaries))
+# Where the wall went, from each summary's write time (its run's end) and its wall (since
+# its sitting opened): the first sitting's opening, when the runs ended (a population's
+# runs end together; ends less than 0.5 s apart print as one), the command's exit.
+ends = sorted(p.stat().st_mtime - start for p in paths)
+opened = min(p.stat().st_mtime - start - s["wall_time_s"] for p, s in zip(paths, summaries))
+groups = [[ends[0]]]
+for t in ends[1:]:
+    (groups[-1].append(t) if t - groups[-1][-1] < 0.5 else groups.append([t]))
+if summaries:
+    print(f"{backend}: the first run's sitting opened {opened:.1f} s after the command started; "
+          f"runs ended at {', '.join(f'{g[-1]:.1f}' for g in groups)} s; exit at {wall:.1f} s")
 print(f"{backend}: {len(summaries)} runs, {frames} frames in {wall:.1f} s wall = "
       f"{frames / wall:,.0f} trained frames/s; per run {evals:.1f} s of its wall not training")
 PYEOF
