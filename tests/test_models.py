@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from infodist.loop.models import ConvEncoder, mlp_head, patches_2x2
+from infodist.loop.models import ConvEncoder, mlp_head, patches_2x2, relu_patches_2x2
 
 
 @pytest.mark.parametrize("shape", [(7, 7, 3), (13, 13, 3), (9, 9, 3)])
@@ -61,3 +61,24 @@ def test_patches_are_the_four_shifted_maps_in_conv_weight_order(size):
         for j in range(w - 1):
             expected = x[:, i : i + 2, j : j + 2].permute(0, 3, 1, 2).reshape(5, 16)
             assert torch.equal(patches[:, i, j], expected)
+
+
+@pytest.mark.parametrize("size", [(2, 2), (3, 3), (5, 5)])
+def test_relu_patches_are_the_patches_of_the_relu_with_the_same_gradients(size):
+    """``relu_patches_2x2`` moves the ReLU after the one-patch copy of a 2x2 map (a faster
+    backward); values and gradients stay those of ``patches_2x2(relu(h))`` bit for bit,
+    zeros of the ReLU's kink included."""
+    torch.manual_seed(2)
+    h = torch.randn(6, *size, 8)
+    h[0] = 0.0  # the ReLU's kink: its gradient there is 0 both ways
+    upstream = torch.randn(6, size[0] - 1, size[1] - 1, 32)
+    results = []
+    for patches in (relu_patches_2x2, lambda x: patches_2x2(torch.relu(x))):
+        leaf = h.clone().requires_grad_(True)
+        out = patches(leaf)
+        out.backward(upstream)
+        results.append((out.detach(), leaf.grad))
+    (fast, fast_grad), (plain, plain_grad) = results
+    assert torch.equal(fast, plain)
+    assert torch.equal(fast_grad, plain_grad)
+    assert (fast_grad[0] == 0).all() and (fast_grad[1:] != 0).any()

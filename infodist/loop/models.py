@@ -36,6 +36,17 @@ def patches_2x2(x: torch.Tensor) -> torch.Tensor:
     return torch.stack(shifted, dim=-1).reshape(n, h - 1, w - 1, 4 * c)
 
 
+def relu_patches_2x2(h: torch.Tensor) -> torch.Tensor:
+    """``patches_2x2(F.relu(h))``, the same values. Where the map is a single patch (2x2) its
+    im2col is a plain copy (a transpose), so the ReLU runs after it: its backward then reads
+    the copy's contiguous gradient, where before the copy it read a transposed one, which
+    ``threshold_backward`` steps through ~20x slower (821 against 38 us for 1,024 maps
+    alone; docs/benchmarks.md, session 25)."""
+    if h.shape[1] == 2 and h.shape[2] == 2:
+        return F.relu(patches_2x2(h))
+    return patches_2x2(F.relu(h))
+
+
 def conv2x2_weight(conv: nn.Conv2d) -> torch.Tensor:
     """A 2x2 ``Conv2d`` weight [O, C, 2, 2] as the [O, 4C] matrix for ``patches_2x2``."""
     return conv.weight.reshape(conv.out_channels, -1)
@@ -80,8 +91,8 @@ class ConvEncoder(nn.Module):
         """The rest of the encoder from the first convolution's [N, H-1, W-1, 16] output."""
         conv2, conv3 = self.net[3], self.net[5]
         h = F.relu(F.max_pool2d(h.permute(0, 3, 1, 2), 2)).permute(0, 2, 3, 1)
-        h = F.relu(F.linear(patches_2x2(h), conv2x2_weight(conv2), conv2.bias))
-        h = F.relu(F.linear(patches_2x2(h), conv2x2_weight(conv3), conv3.bias))
+        h = F.linear(patches_2x2(h), conv2x2_weight(conv2), conv2.bias)  # before its ReLU
+        h = F.relu(F.linear(relu_patches_2x2(h), conv2x2_weight(conv3), conv3.bias))
         # Flatten in torch-ac's (channel, row, column) order.
         return h.permute(0, 3, 1, 2).reshape(len(h), self.out_dim)
 
