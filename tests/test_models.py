@@ -5,7 +5,13 @@ from __future__ import annotations
 import pytest
 import torch
 
-from infodist.loop.models import ConvEncoder, mlp_head, patches_2x2, relu_patches_2x2
+from infodist.loop.models import (
+    ConvEncoder,
+    mlp_head,
+    patches_2x2,
+    relu_patches_2x2,
+    shifted_maps,
+)
 
 
 @pytest.mark.parametrize("shape", [(7, 7, 3), (13, 13, 3), (9, 9, 3)])
@@ -82,3 +88,23 @@ def test_relu_patches_are_the_patches_of_the_relu_with_the_same_gradients(size):
     assert torch.equal(fast, plain)
     assert torch.equal(fast_grad, plain_grad)
     assert (fast_grad[0] == 0).all() and (fast_grad[1:] != 0).any()
+
+
+@pytest.mark.parametrize("shape", [(64, 3, 3, 16), (32, 6, 6, 16), (32, 5, 5, 32), (8, 3, 4, 5)])
+def test_patches_backward_is_autograds_of_the_four_slices_bit_for_bit(shape):
+    """``patches_2x2``'s hand-written backward adds the four offsets' gradients in the
+    order autograd adds the four slices': the same gradient exactly, not just closely."""
+    torch.manual_seed(4)
+    n, h, w, c = shape
+    for scale in (1e-3, 1.0, 1e3):
+        x = torch.randn(shape)
+        upstream = torch.randn(n, h - 1, w - 1, 4 * c) * scale
+        grads = []
+        for patches in (patches_2x2, shifted_maps):
+            leaf = x.clone().requires_grad_(True)
+            out = patches(leaf)
+            out.backward(upstream)
+            grads.append((out.detach(), leaf.grad))
+        (fast, fast_grad), (plain, plain_grad) = grads
+        assert torch.equal(fast, plain)
+        assert torch.equal(fast_grad, plain_grad)

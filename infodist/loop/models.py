@@ -32,8 +32,42 @@ def patches_2x2(x: torch.Tensor) -> torch.Tensor:
         # One patch, the whole map: a transpose instead of four slices and a stack (whose
         # backward zero-fills four map-sized gradients).
         return x.permute(0, 3, 1, 2).reshape(n, 1, 1, 4 * c)
+    if x.requires_grad:
+        return _ShiftedMaps.apply(x)
+    return shifted_maps(x)
+
+
+def shifted_maps(x: torch.Tensor) -> torch.Tensor:
+    """``patches_2x2`` as the four shifted maps stacked, whose autograd backward is what
+    ``_ShiftedMaps`` computes faster (tests/test_models.py compares them)."""
+    n, h, w, c = x.shape
     shifted = (x[:, :-1, :-1], x[:, :-1, 1:], x[:, 1:, :-1], x[:, 1:, 1:])
     return torch.stack(shifted, dim=-1).reshape(n, h - 1, w - 1, 4 * c)
+
+
+class _ShiftedMaps(torch.autograd.Function):
+    """``shifted_maps`` with a hand-written backward: one zeroed map and the four offsets'
+    gradients added into it in the order autograd's engine adds the four slices' (the last
+    slice first), so the same gradient bit for bit where the maps have no other use (as in
+    the encoders). Autograd's own backward zero-fills and copies two map-sized tensors per
+    slice: 1.00 against 0.84 ms forward and backward for 1,024 3x3 maps, 2.53 against 1.78
+    for 512 6x6 maps (docs/benchmarks.md, session 25)."""
+
+    @staticmethod
+    def forward(ctx: Any, x: torch.Tensor) -> torch.Tensor:
+        ctx.map_shape = x.shape
+        return shifted_maps(x)
+
+    @staticmethod
+    def backward(ctx: Any, grad: torch.Tensor) -> torch.Tensor:
+        n, h, w, c = ctx.map_shape
+        by_offset = grad.reshape(n, h - 1, w - 1, c, 4)
+        out = grad.new_zeros(n, h, w, c)
+        out[:, 1:, 1:] += by_offset[..., 3]
+        out[:, 1:, :-1] += by_offset[..., 2]
+        out[:, :-1, 1:] += by_offset[..., 1]
+        out[:, :-1, :-1] += by_offset[..., 0]
+        return out
 
 
 def relu_patches_2x2(h: torch.Tensor) -> torch.Tensor:
