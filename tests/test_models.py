@@ -108,3 +108,17 @@ def test_patches_backward_is_autograds_of_the_four_slices_bit_for_bit(shape):
         (fast, fast_grad), (plain, plain_grad) = grads
         assert torch.equal(fast, plain)
         assert torch.equal(fast_grad, plain_grad)
+
+
+def test_patches_run_under_torch_func_transforms():
+    """The hand-written backward is an ``autograd.Function``: ``torch.vmap`` and
+    ``torch.func.grad`` of the patches still give autograd's values and gradients."""
+    torch.manual_seed(5)
+    x = torch.randn(4, 3, 5, 5, 6)
+
+    def loss(patches):
+        return lambda maps: patches(maps).square().sum()
+
+    assert torch.equal(torch.vmap(patches_2x2)(x), torch.vmap(shifted_maps)(x))
+    fast = torch.vmap(torch.func.grad(loss(patches_2x2)))(x)
+    assert torch.equal(fast, torch.vmap(torch.func.grad(loss(shifted_maps)))(x))

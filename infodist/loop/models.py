@@ -53,10 +53,15 @@ class _ShiftedMaps(torch.autograd.Function):
     slice: 1.00 against 0.84 ms forward and backward for 1,024 3x3 maps, 2.53 against 1.78
     for 512 6x6 maps (docs/benchmarks.md, session 25)."""
 
+    generate_vmap_rule = True  # torch ops only: it also runs under torch.func's transforms
+
     @staticmethod
-    def forward(ctx: Any, x: torch.Tensor) -> torch.Tensor:
-        ctx.map_shape = x.shape
+    def forward(x: torch.Tensor) -> torch.Tensor:
         return shifted_maps(x)
+
+    @staticmethod
+    def setup_context(ctx: Any, inputs: tuple[torch.Tensor], output: torch.Tensor) -> None:
+        ctx.map_shape = inputs[0].shape
 
     @staticmethod
     def backward(ctx: Any, grad: torch.Tensor) -> torch.Tensor:
