@@ -69,6 +69,14 @@ def test_patches_are_the_four_shifted_maps_in_conv_weight_order(size):
             assert torch.equal(patches[:, i, j], expected)
 
 
+def value_and_grad(patches, x: torch.Tensor, upstream: torch.Tensor):
+    """``patches(x)`` and the gradient ``upstream`` sends back to ``x``."""
+    leaf = x.clone().requires_grad_(True)
+    out = patches(leaf)
+    out.backward(upstream)
+    return out.detach(), leaf.grad
+
+
 @pytest.mark.parametrize("size", [(2, 2), (3, 3), (5, 5)])
 def test_relu_patches_are_the_patches_of_the_relu_with_the_same_gradients(size):
     """``relu_patches_2x2`` moves the ReLU after the one-patch copy of a 2x2 map (a faster
@@ -78,13 +86,8 @@ def test_relu_patches_are_the_patches_of_the_relu_with_the_same_gradients(size):
     h = torch.randn(6, *size, 8)
     h[0] = 0.0  # the ReLU's kink: its gradient there is 0 both ways
     upstream = torch.randn(6, size[0] - 1, size[1] - 1, 32)
-    results = []
-    for patches in (relu_patches_2x2, lambda x: patches_2x2(torch.relu(x))):
-        leaf = h.clone().requires_grad_(True)
-        out = patches(leaf)
-        out.backward(upstream)
-        results.append((out.detach(), leaf.grad))
-    (fast, fast_grad), (plain, plain_grad) = results
+    fast, fast_grad = value_and_grad(relu_patches_2x2, h, upstream)
+    plain, plain_grad = value_and_grad(lambda x: patches_2x2(torch.relu(x)), h, upstream)
     assert torch.equal(fast, plain)
     assert torch.equal(fast_grad, plain_grad)
     assert (fast_grad[0] == 0).all() and (fast_grad[1:] != 0).any()
@@ -99,13 +102,8 @@ def test_patches_backward_is_autograds_of_the_four_slices_bit_for_bit(shape):
     for scale in (1e-3, 1.0, 1e3):
         x = torch.randn(shape)
         upstream = torch.randn(n, h - 1, w - 1, 4 * c) * scale
-        grads = []
-        for patches in (patches_2x2, shifted_maps):
-            leaf = x.clone().requires_grad_(True)
-            out = patches(leaf)
-            out.backward(upstream)
-            grads.append((out.detach(), leaf.grad))
-        (fast, fast_grad), (plain, plain_grad) = grads
+        fast, fast_grad = value_and_grad(patches_2x2, x, upstream)
+        plain, plain_grad = value_and_grad(shifted_maps, x, upstream)
         assert torch.equal(fast, plain)
         assert torch.equal(fast_grad, plain_grad)
 
