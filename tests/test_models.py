@@ -5,13 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from infodist.loop.models import (
-    ConvEncoder,
-    mlp_head,
-    patches_2x2,
-    relu_patches_2x2,
-    shifted_maps,
-)
+from infodist.loop.models import ConvEncoder, im2col_2x2, mlp_head, patches_2x2
 
 
 @pytest.mark.parametrize("shape", [(7, 7, 3), (13, 13, 3), (9, 9, 3)])
@@ -55,7 +49,7 @@ def test_state_dict_keys_are_the_conv_layers():
 
 
 @pytest.mark.parametrize("size", [(2, 2), (3, 3), (2, 3)])
-def test_patches_are_the_four_shifted_maps_in_conv_weight_order(size):
+def test_patches_are_the_four_im2col_2x2_in_conv_weight_order(size):
     """im2col of a 2x2 convolution: patch (i, j) holds, per channel, the map at (i, j),
     (i, j+1), (i+1, j), (i+1, j+1), the order of a Conv2d weight's flattened [C, 2, 2];
     the one-patch shortcut of a 2x2 map included."""
@@ -77,33 +71,39 @@ def value_and_grad(patches, x: torch.Tensor, upstream: torch.Tensor):
     return out.detach(), leaf.grad
 
 
-@pytest.mark.parametrize("size", [(2, 2), (3, 3), (5, 5)])
-def test_relu_patches_are_the_patches_of_the_relu_with_the_same_gradients(size):
-    """``relu_patches_2x2`` moves the ReLU after the one-patch copy of a 2x2 map (a faster
-    backward); values and gradients stay those of ``patches_2x2(relu(h))`` bit for bit,
-    zeros of the ReLU's kink included."""
+def test_a_one_patch_map_gets_its_gradient_back_contiguous():
+    """The one-patch im2col is a transpose; its backward hands the map's gradient back as a
+    contiguous map (autograd's is a transposed view, which the encoders' ReLU before it
+    steps through ~20x slower), the same values as autograd's."""
     torch.manual_seed(2)
-    h = torch.randn(6, *size, 8)
-    h[0] = 0.0  # the ReLU's kink: its gradient there is 0 both ways
-    upstream = torch.randn(6, size[0] - 1, size[1] - 1, 32)
-    fast, fast_grad = value_and_grad(relu_patches_2x2, h, upstream)
-    plain, plain_grad = value_and_grad(lambda x: patches_2x2(torch.relu(x)), h, upstream)
+    x = torch.randn(6, 2, 2, 8)
+    upstream = torch.randn(6, 1, 1, 32)
+    fast, fast_grad = value_and_grad(patches_2x2, x, upstream)
+    plain, plain_grad = value_and_grad(im2col_2x2, x, upstream)
     assert torch.equal(fast, plain)
     assert torch.equal(fast_grad, plain_grad)
-    assert (fast_grad[0] == 0).all() and (fast_grad[1:] != 0).any()
+    # as the op before receives it (a leaf's .grad would be a contiguous copy either way)
+    received = [
+        torch.autograd.grad(patches(leaf), leaf, upstream)[0]
+        for patches, leaf in ((patches_2x2, x.requires_grad_()), (im2col_2x2, x))
+    ]
+    assert received[0].is_contiguous() and not received[1].is_contiguous()
 
 
-@pytest.mark.parametrize("shape", [(64, 3, 3, 16), (32, 6, 6, 16), (32, 5, 5, 32), (8, 3, 4, 5)])
+@pytest.mark.parametrize(
+    "shape", [(64, 2, 2, 16), (64, 3, 3, 16), (32, 6, 6, 16), (32, 5, 5, 32), (8, 3, 4, 5)]
+)
 def test_patches_backward_is_autograds_of_the_four_slices_bit_for_bit(shape):
     """``patches_2x2``'s hand-written backward adds the four offsets' gradients in the
-    order autograd adds the four slices': the same gradient exactly, not just closely."""
+    order autograd adds the four slices' (and transposes one patch back): the same
+    gradient exactly, not just closely."""
     torch.manual_seed(4)
     n, h, w, c = shape
     for scale in (1e-3, 1.0, 1e3):
         x = torch.randn(shape)
         upstream = torch.randn(n, h - 1, w - 1, 4 * c) * scale
         fast, fast_grad = value_and_grad(patches_2x2, x, upstream)
-        plain, plain_grad = value_and_grad(shifted_maps, x, upstream)
+        plain, plain_grad = value_and_grad(im2col_2x2, x, upstream)
         assert torch.equal(fast, plain)
         assert torch.equal(fast_grad, plain_grad)
 
@@ -117,6 +117,6 @@ def test_patches_run_under_torch_func_transforms():
     def loss(patches):
         return lambda maps: patches(maps).square().sum()
 
-    assert torch.equal(torch.vmap(patches_2x2)(x), torch.vmap(shifted_maps)(x))
+    assert torch.equal(torch.vmap(patches_2x2)(x), torch.vmap(im2col_2x2)(x))
     fast = torch.vmap(torch.func.grad(loss(patches_2x2)))(x)
-    assert torch.equal(fast, torch.vmap(torch.func.grad(loss(shifted_maps)))(x))
+    assert torch.equal(fast, torch.vmap(torch.func.grad(loss(im2col_2x2)))(x))

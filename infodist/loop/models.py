@@ -26,38 +26,41 @@ HIDDEN = 64
 def patches_2x2(x: torch.Tensor) -> torch.Tensor:
     """im2col of a 2x2, stride-1 convolution on channels-last maps: [N, H, W, C] ->
     [N, H-1, W-1, 4C], ordered (channel, row offset, column offset) as a ``Conv2d`` weight
-    is stored, so ``conv2x2_weight`` is a view, not a copy."""
+    is stored, so ``conv2x2_weight`` is a view, not a copy. With a gradient, its backward
+    is ``_Patches``' (the same gradient as autograd's, cheaper)."""
+    return _Patches.apply(x) if x.requires_grad else im2col_2x2(x)
+
+
+def im2col_2x2(x: torch.Tensor) -> torch.Tensor:
+    """``patches_2x2`` in plain torch ops, whose autograd backward is what ``_Patches``
+    computes faster (tests/test_models.py compares them)."""
     n, h, w, c = x.shape
     if h == 2 and w == 2:
-        # One patch, the whole map: a transpose instead of four slices and a stack (whose
-        # backward zero-fills four map-sized gradients).
+        # One patch, the whole map: a transpose instead of four slices and a stack.
         return x.permute(0, 3, 1, 2).reshape(n, 1, 1, 4 * c)
-    if x.requires_grad:
-        return _ShiftedMaps.apply(x)
-    return shifted_maps(x)
-
-
-def shifted_maps(x: torch.Tensor) -> torch.Tensor:
-    """``patches_2x2`` as the four shifted maps stacked, whose autograd backward is what
-    ``_ShiftedMaps`` computes faster (tests/test_models.py compares them)."""
-    n, h, w, c = x.shape
     shifted = (x[:, :-1, :-1], x[:, :-1, 1:], x[:, 1:, :-1], x[:, 1:, 1:])
     return torch.stack(shifted, dim=-1).reshape(n, h - 1, w - 1, 4 * c)
 
 
-class _ShiftedMaps(torch.autograd.Function):
-    """``shifted_maps`` with a hand-written backward: one zeroed map and the four offsets'
-    gradients added into it in the order autograd's engine adds the four slices' (the last
-    slice first), so the same gradient bit for bit where the maps have no other use (as in
-    the encoders). Autograd's own backward zero-fills and copies two map-sized tensors per
-    slice: 1.00 against 0.84 ms forward and backward for 1,024 3x3 maps, 2.53 against 1.78
-    for 512 6x6 maps (docs/benchmarks.md, session 25)."""
+class _Patches(torch.autograd.Function):
+    """``im2col_2x2`` with a hand-written backward, the same gradient bit for bit where the
+    maps have no other use (as in the encoders), without autograd's waste:
+
+    - several patches: one zeroed map and the four offsets' gradients added into it in the
+      order autograd's engine adds the four slices' (the last slice first), where autograd
+      zero-fills and copies two map-sized tensors per slice (1.00 against 0.84 ms forward
+      and backward for 1,024 3x3 maps, 2.53 against 1.78 for 512 6x6 maps);
+    - one patch (a transpose): the gradient transposed back into a contiguous map, where
+      autograd hands back a transposed view, which the op before (the encoders' ReLU) then
+      steps through ~20x slower (821 against 38 us for 1,024 maps in ``threshold_backward``).
+
+    Figures: docs/benchmarks.md, session 25."""
 
     generate_vmap_rule = True  # torch ops only: it also runs under torch.func's transforms
 
     @staticmethod
     def forward(x: torch.Tensor) -> torch.Tensor:
-        return shifted_maps(x)
+        return im2col_2x2(x)
 
     @staticmethod
     def setup_context(ctx: Any, inputs: tuple[torch.Tensor], output: torch.Tensor) -> None:
@@ -66,6 +69,8 @@ class _ShiftedMaps(torch.autograd.Function):
     @staticmethod
     def backward(ctx: Any, grad: torch.Tensor) -> torch.Tensor:
         n, h, w, c = ctx.map_shape
+        if h == 2 and w == 2:
+            return grad.reshape(n, c, 2, 2).permute(0, 2, 3, 1).contiguous()
         by_offset = grad.reshape(n, h - 1, w - 1, c, 4)
         out = grad.new_zeros(n, h, w, c)
         out[:, 1:, 1:] += by_offset[..., 3]
@@ -73,17 +78,6 @@ class _ShiftedMaps(torch.autograd.Function):
         out[:, :-1, 1:] += by_offset[..., 1]
         out[:, :-1, :-1] += by_offset[..., 0]
         return out
-
-
-def relu_patches_2x2(h: torch.Tensor) -> torch.Tensor:
-    """``patches_2x2(F.relu(h))``, the same values. Where the map is a single patch (2x2) its
-    im2col is a plain copy (a transpose), so the ReLU runs after it: its backward then reads
-    the copy's contiguous gradient, where before the copy it read a transposed one, which
-    ``threshold_backward`` steps through ~20x slower (821 against 38 us for 1,024 maps
-    alone; docs/benchmarks.md, session 25)."""
-    if h.shape[1] == 2 and h.shape[2] == 2:
-        return F.relu(patches_2x2(h))
-    return patches_2x2(F.relu(h))
 
 
 def conv2x2_weight(conv: nn.Conv2d) -> torch.Tensor:
@@ -130,8 +124,8 @@ class ConvEncoder(nn.Module):
         """The rest of the encoder from the first convolution's [N, H-1, W-1, 16] output."""
         conv2, conv3 = self.net[3], self.net[5]
         h = F.relu(F.max_pool2d(h.permute(0, 3, 1, 2), 2)).permute(0, 2, 3, 1)
-        h = F.linear(patches_2x2(h), conv2x2_weight(conv2), conv2.bias)  # before its ReLU
-        h = F.relu(F.linear(relu_patches_2x2(h), conv2x2_weight(conv3), conv3.bias))
+        h = F.relu(F.linear(patches_2x2(h), conv2x2_weight(conv2), conv2.bias))
+        h = F.relu(F.linear(patches_2x2(h), conv2x2_weight(conv3), conv3.bias))
         # Flatten in torch-ac's (channel, row, column) order.
         return h.permute(0, 3, 1, 2).reshape(len(h), self.out_dim)
 

@@ -3,20 +3,14 @@ each layer's K matrix products batched (what a stacked population trains)."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from infodist.loop.models import (
-    ConvEncoder,
-    make_actor_critic,
-    network_leaves,
-    patches_2x2,
-    relu_patches_2x2,
-)
+from infodist.loop.models import ConvEncoder, make_actor_critic, network_leaves, patches_2x2
 
 
 class Stacked(nn.Module):
@@ -91,13 +85,10 @@ class StackedEncoder(Stacked):
         super().__init__(modules)
         self.out_dim = modules[0].out_dim
 
-    def _conv(
-        self, h: torch.Tensor, index: int, k: int, im2col: Callable = patches_2x2
-    ) -> torch.Tensor:
-        """2x2 convolution ``net[index]`` of each copy on [K * N, H, W, C] maps (``im2col``:
-        how the maps become patches)."""
+    def _conv(self, h: torch.Tensor, index: int, k: int) -> torch.Tensor:
+        """2x2 convolution ``net[index]`` of each copy on [K * N, H, W, C] maps."""
         weight = self.param(f"net.{index}.weight")
-        patches = im2col(h)
+        patches = patches_2x2(h)
         n, rows, cols, _ = patches.shape
         out = stacked_linear(
             patches.reshape(k, -1, patches.shape[-1]),
@@ -111,8 +102,8 @@ class StackedEncoder(Stacked):
         x = obs.reshape(-1, *obs.shape[-3:]).float()
         h = self._conv(x, 0, k)
         h = F.relu(F.max_pool2d(h.permute(0, 3, 1, 2), 2)).permute(0, 2, 3, 1)
-        h = self._conv(h, 3, k)  # before its ReLU (``relu_patches_2x2``)
-        h = F.relu(self._conv(h, 5, k, relu_patches_2x2))
+        h = F.relu(self._conv(h, 3, k))
+        h = F.relu(self._conv(h, 5, k))
         return h.permute(0, 3, 1, 2).reshape(k, *batch, self.out_dim)
 
 

@@ -18,13 +18,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from infodist.loop.models import (
-    HIDDEN,
-    ConvEncoder,
-    conv2x2_weight,
-    patches_2x2,
-    relu_patches_2x2,
-)
+from infodist.loop.models import HIDDEN, ConvEncoder, conv2x2_weight, patches_2x2
 from infodist.methods.infodist.inputs import ProximityInput
 from infodist.methods.infodist.kernels import onehot_conv2x2
 
@@ -266,18 +260,15 @@ class ProximityEnsemble(_Scoring):
         n = h.shape[0]
         # max and ReLU commute: pool first, on the channels-last maps.
         h = F.relu(F.max_pool2d(h.permute(0, 3, 1, 2), 2)).permute(0, 2, 3, 1)
-        im2col = patches_2x2
         for layer in (conv2, conv3):
-            patches = im2col(h.reshape(-1, *h.shape[-3:]))  # [N or K*N, h, w, ...]
+            patches = patches_2x2(h.reshape(-1, *h.shape[-3:]))  # [N or K*N, h, w, ...]
             rows, cols = patches.shape[1:3]
             if patches.shape[0] == n:  # channels of all members side by side: split them
                 patches = patches.reshape(n * rows * cols, k, -1).transpose(0, 1)
             weight = torch.stack([conv2x2_weight(conv) for conv in layer]).transpose(1, 2)
             bias = torch.stack([conv.bias for conv in layer]).unsqueeze(1)
-            h = torch.baddbmm(bias, patches.reshape(k, n * rows * cols, -1), weight)
+            h = F.relu(torch.baddbmm(bias, patches.reshape(k, n * rows * cols, -1), weight))
             h = h.reshape(k * n, rows, cols, -1)
-            im2col = relu_patches_2x2  # the layer's ReLU, on its patches (the same values)
-        h = F.relu(h)
         # [K, N, rows * cols * channels]; torch-ac flattens (channel, row, column), so the
         # first head layer's columns are permuted to match instead of the features.
         channels = h.shape[-1]
