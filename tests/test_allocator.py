@@ -45,8 +45,12 @@ def faults(keep: bool) -> tuple[str, int]:
 def test_freed_blocks_are_reused_instead_of_faulted_in_again():
     applied, kept = faults(keep=True)
     assert applied == "True"
-    opted_out, default = faults(keep=False)
-    assert opted_out == "False"
+    # glibc's default sometimes happens to reuse the blocks too (its mmap threshold adapts):
+    # 2 of 30 fresh interpreters faulted 0 and 27 times a step since patches_2x2's own
+    # backward (none of 30 before), so the default's count is its highest of three.
+    readings = [faults(keep=False) for _ in range(3)]
+    assert all(opted_out == "False" for opted_out, _ in readings)
+    default = max(count for _, count in readings)
     # Measured (50 steps after 10 of warm-up): 150-320 faults a step by default, 0-2 kept.
     # Kept steps fault now and then (a one-off 30-360 page spike), and more often on a busy
     # machine, so the test compares the two settings rather than bounding the kept count.
