@@ -20,14 +20,16 @@ import sys
 import tempfile
 import time
 
+from tensordict import TensorDictBase
+
 from infodist.config import compose
 from infodist.loop.allocator import keep_freed_memory
 from infodist.loop.population import PopulationTrainer
 
 
-def main(size: int, repeats: int, cpu: bool = False) -> None:
-    clock = time.process_time if cpu else time.perf_counter
-    kept = keep_freed_memory()
+def population_and_batch(size: int) -> tuple[PopulationTrainer, list[TensorDictBase]]:
+    """``size`` default runs (seeds 0..size-1) as one population, and one collected batch
+    per run (also what results/throughput/session26/scratch/ times its parts on)."""
     root = tempfile.mkdtemp()
     overrides = ["total_frames=4096", "eval.every_frames=0", "progress=false"]
     cfgs = [compose([f"run_dir={root}/s{s}", f"seed={s}", *overrides]) for s in range(size)]
@@ -39,6 +41,13 @@ def main(size: int, repeats: int, cpu: bool = False) -> None:
     batches = population.collect(rollouts)
     for rollout in rollouts:
         rollout.shutdown()
+    return population, batches
+
+
+def main(size: int, repeats: int, cpu: bool = False) -> None:
+    clock = time.process_time if cpu else time.perf_counter
+    kept = keep_freed_memory()
+    population, batches = population_and_batch(size)
     for _ in range(2):
         population.update(batches)
     seconds = []

@@ -1,17 +1,8 @@
-import tempfile, torch
-from torch.profiler import profile, ProfilerActivity
-from infodist.config import compose
+import torch
 from infodist.loop.allocator import keep_freed_memory
-from infodist.loop.population import PopulationTrainer
+from scripts.time_update import population_and_batch
 keep_freed_memory()
-root = tempfile.mkdtemp()
-ov = ["total_frames=4096", "eval.every_frames=0", "progress=false"]
-cfgs = [compose([f"run_dir={root}/s{s}", f"seed={s}", *ov]) for s in range(4)]
-pop = PopulationTrainer(cfgs)
-for t, st in zip(pop.trainers, pop.streams):
-    with st.active(): t.open_sitting(raw_fps=1.0, progress=False)
-r = pop.make_collection(); b = pop.collect(r)
-for x in r: x.shutdown()
+pop, b = population_and_batch(4)
 for _ in range(2): pop.update(b)
 
 import time, statistics

@@ -1,19 +1,10 @@
-import tempfile, time, statistics, sys
+import time, statistics
 import torch
-import torch.nn.functional as F
-from infodist.config import compose
-from infodist.loop.allocator import keep_freed_memory
-from infodist.loop.population import PopulationTrainer
 from infodist.loop import stacked as S
+from infodist.loop.allocator import keep_freed_memory
+from scripts.time_update import population_and_batch
 keep_freed_memory()
-root = tempfile.mkdtemp()
-ov = ["total_frames=4096", "eval.every_frames=0", "progress=false"]
-cfgs = [compose([f"run_dir={root}/s{s}", f"seed={s}", *ov]) for s in range(4)]
-pop = PopulationTrainer(cfgs)
-for t, st in zip(pop.trainers, pop.streams):
-    with st.active(): t.open_sitting(raw_fps=1.0, progress=False)
-r = pop.make_collection(); b = pop.collect(r)
-for x in r: x.shutdown()
+pop, b = population_and_batch(4)
 MODE = {"nhwc": False, "tanh": False}
 orig_conv = S.StackedEncoder._conv
 def patches_nhwc(x):
