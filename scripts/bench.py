@@ -211,8 +211,7 @@ def measure_population(
 def measure_whole_sweep(env: str, seeds: int, frames_per_run: int) -> float:
     """The whole sweep as a user types it: ``seeds`` default runs on ``env`` through
     ``hydra/launcher=population`` (planning, the workers' imports, each population's
-    raw-rate reading, training, the final evaluations; until 2026-12-24 it passed
-    ``raw_fps_frames=0``, which a user does not): every run's trained frames over the
+    raw-rate reading, training, the final evaluations): every run's trained frames over the
     command's wall clock."""
     import tempfile
 

@@ -49,7 +49,7 @@ def test_state_dict_keys_are_the_conv_layers():
 
 
 @pytest.mark.parametrize("size", [(2, 2), (3, 3), (2, 3)])
-def test_patches_are_the_four_im2col_2x2_in_conv_weight_order(size):
+def test_patches_are_the_four_shifted_maps_in_conv_weight_order(size):
     """im2col of a 2x2 convolution: patch (i, j) holds, per channel, the map at (i, j),
     (i, j+1), (i+1, j), (i+1, j+1), the order of a Conv2d weight's flattened [C, 2, 2];
     the one-patch shortcut of a 2x2 map included."""

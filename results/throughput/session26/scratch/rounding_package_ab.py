@@ -25,14 +25,9 @@ S.StackedEncoder._conv = conv_nhwc
 real_tanh = torch.tanh
 def fast_tanh(x):
     return real_tanh(x) if not MODE["tanh"] else torch.sigmoid(2 * x) * 2 - 1
-S.StackedMLP.ACTIVATIONS = {}
-for kind_list in []: pass
-# patch the stacked MLP layers' activation callables
-for leaf in S.network_leaves(pop.model) if hasattr(S, "network_leaves") else []:
-    pass
-import infodist.loop.stacked as st
+# the stacked heads' tanh layers call fast_tanh (the same as torch.tanh unless MODE asks)
 for m in pop.model.modules():
-    if isinstance(m, st.StackedMLP):
+    if isinstance(m, S.StackedMLP):
         m.layers = [(k, fast_tanh if w is torch.tanh else w) for k, w in m.layers]
 opt_foreach = pop.optimizer
 opt_fused = torch.optim.Adam(opt_foreach.param_groups[0]["params"], lr=1e-3, eps=1e-8, fused=True)
