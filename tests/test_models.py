@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from infodist.loop.models import ConvEncoder, im2col_2x2, mlp_head, patches_2x2
+from infodist.loop.models import ConvEncoder, gather_2x2, im2col_2x2, mlp_head, patches_2x2
 
 
 @pytest.mark.parametrize("shape", [(7, 7, 3), (13, 13, 3), (9, 9, 3)])
@@ -61,6 +61,32 @@ def test_patches_are_the_four_shifted_maps_in_conv_weight_order(size):
         for j in range(w - 1):
             expected = x[:, i : i + 2, j : j + 2].permute(0, 3, 1, 2).reshape(5, 16)
             assert torch.equal(patches[:, i, j], expected)
+
+
+@pytest.mark.parametrize("shape", [(7, 7, 3), (3, 3, 16), (2, 2, 32), (13, 13, 21), (2, 5, 4)])
+@pytest.mark.parametrize("dtype", [torch.float32, torch.uint8, torch.int64])
+def test_the_gathered_patches_are_the_stacked_slices_exactly(shape, dtype):
+    """The encoders' im2col is one ``index_select``; it copies the same cells into the same
+    places as the four shifted slices stacked, for the maps and cell codes the encoders see,
+    a non-contiguous map and an empty batch."""
+    torch.manual_seed(6)
+    x = (torch.randn(9, *shape) * 50).to(dtype)
+    assert torch.equal(gather_2x2(x), im2col_2x2(x))
+    strided = x.transpose(1, 2)  # [N, W, H, C], not contiguous
+    assert torch.equal(gather_2x2(strided), im2col_2x2(strided))
+    assert gather_2x2(x[:0]).shape == im2col_2x2(x[:0]).shape
+
+
+def test_the_cached_cell_index_serves_autograd_after_inference_mode():
+    """The gather's index is cached on first use (here, a collection step's, in inference
+    mode); made there it would be an inference tensor, which autograd cannot save for the
+    backward of a later ``gather_2x2`` under gradient."""
+    x = torch.randn(3, 4, 6, 5)
+    with torch.inference_mode():
+        patches_2x2(x)
+    upstream = torch.randn(3, 3, 5, 20)
+    _, grad = value_and_grad(gather_2x2, x, upstream)
+    assert torch.equal(grad, value_and_grad(im2col_2x2, x, upstream)[1])
 
 
 def value_and_grad(patches, x: torch.Tensor, upstream: torch.Tensor):

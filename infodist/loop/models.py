@@ -6,6 +6,7 @@ is written to ``critic_features`` because the feature-rank analysis and InFeR re
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -26,20 +27,41 @@ HIDDEN = 64
 def patches_2x2(x: torch.Tensor) -> torch.Tensor:
     """im2col of a 2x2, stride-1 convolution on channels-last maps: [N, H, W, C] ->
     [N, H-1, W-1, 4C], ordered (channel, row offset, column offset) as a ``Conv2d`` weight
-    is stored, so ``conv2x2_weight`` is a view, not a copy. With a gradient, its backward
-    is ``_Patches``' (the same gradient as autograd's, cheaper)."""
-    return _Patches.apply(x) if x.requires_grad else im2col_2x2(x)
+    is stored, so ``conv2x2_weight`` is a view, not a copy. One ``index_select`` of each
+    map's cells (``gather_2x2``); with a gradient, its backward is ``_Patches``' (the same
+    gradient as autograd's of the four slices, cheaper)."""
+    return _Patches.apply(x) if x.requires_grad else gather_2x2(x)
 
 
 def im2col_2x2(x: torch.Tensor) -> torch.Tensor:
-    """``patches_2x2`` in plain torch ops, whose autograd backward is what ``_Patches``
-    computes faster (tests/test_models.py compares them)."""
+    """``patches_2x2`` as four shifted slices stacked: the reference the gather is checked
+    against, and whose autograd backward ``_Patches`` computes faster (tests/test_models.py
+    compares them)."""
     n, h, w, c = x.shape
     if h == 2 and w == 2:
         # One patch, the whole map: a transpose instead of four slices and a stack.
         return x.permute(0, 3, 1, 2).reshape(n, 1, 1, 4 * c)
     shifted = (x[:, :-1, :-1], x[:, :-1, 1:], x[:, 1:, :-1], x[:, 1:, 1:])
     return torch.stack(shifted, dim=-1).reshape(n, h - 1, w - 1, 4 * c)
+
+
+@functools.cache
+def _patch_cells(h: int, w: int, c: int, device: torch.device) -> torch.Tensor:
+    """Which of a flattened [H, W, C] map's cells fill each entry of its 2x2 patches (made
+    outside inference mode, so a cached index is an ordinary tensor wherever it is used)."""
+    with torch.inference_mode(False):
+        cells = torch.arange(h * w * c, device=device).reshape(1, h, w, c)
+        return im2col_2x2(cells).reshape(-1)
+
+
+def gather_2x2(x: torch.Tensor) -> torch.Tensor:
+    """``im2col_2x2``'s values, copied by one ``index_select`` instead of four slices and a
+    stack: 17 against 51 us for 64 7x7x3 maps, 111 against 320 us for 1,024 3x3x16 maps
+    (docs/benchmarks.md, session 27)."""
+    n, h, w, c = x.shape
+    flat = x.reshape(n, h * w * c)
+    picked = flat.index_select(1, _patch_cells(h, w, c, x.device))
+    return picked.reshape(n, h - 1, w - 1, 4 * c)
 
 
 class _Patches(torch.autograd.Function):
@@ -60,7 +82,7 @@ class _Patches(torch.autograd.Function):
 
     @staticmethod
     def forward(x: torch.Tensor) -> torch.Tensor:
-        return im2col_2x2(x)
+        return gather_2x2(x)
 
     @staticmethod
     def setup_context(ctx: Any, inputs: tuple[torch.Tensor], output: torch.Tensor) -> None:
