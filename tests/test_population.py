@@ -402,3 +402,37 @@ def test_run_frames_is_the_two_index_gather() -> None:
         for key in expected.keys(True, True):
             assert taken.get(key).dtype == expected.get(key).dtype
             assert torch.equal(taken.get(key), expected.get(key)), key
+
+
+def test_action_noise_draws_each_runs_stream_as_swapping_it_in_does():
+    """A collection's action noise from each run's stream held as its own generator: the
+    races, and each stream's state after them, are those of swapping the stream into
+    torch's global generator around every draw; the global generator is left untouched."""
+    from infodist.loop.population_batched import action_noise
+
+    def streams_of(seeds):
+        made = []
+        for seed in seeds:
+            torch.manual_seed(seed)
+            made.append(population.RunStreams())
+        return made
+
+    swapped, held = streams_of((3, 4, 5)), streams_of((3, 4, 5))
+    torch.manual_seed(99)
+    outer = torch.get_rng_state()
+    expected, race = [], torch.empty(3, 8, 7)
+    for _ in range(4):
+        for k, stream in enumerate(swapped):
+            with stream.torch_only():
+                race[k].exponential_()
+        expected.append(race.clone())
+    drawn = []
+    with action_noise(held, race) as draw:
+        for _ in range(4):
+            draw()
+            drawn.append(race.clone())
+    assert all(torch.equal(a, b) for a, b in zip(drawn, expected, strict=True))
+    assert len({tuple(r[k].flatten().tolist()) for r in drawn for k in range(3)}) == 12
+    for a, b in zip(swapped, held, strict=True):
+        assert torch.equal(a.state["torch"], b.state["torch"])
+    assert torch.equal(torch.get_rng_state(), outer)

@@ -42,7 +42,7 @@ from infodist.loop.allocator import keep_freed_memory
 from infodist.loop.build import env_seed, make_optimizer
 from infodist.loop.checkpoint import rng_state, set_rng_state
 from infodist.loop.models import collection_critic
-from infodist.loop.population_batched import BatchedPopulationRollout
+from infodist.loop.population_batched import BatchedPopulationRollout, action_noise
 from infodist.loop.ppo import PPOConfig, make_gae, make_ppo_loss, minibatch_frames
 from infodist.loop.rollout import FastRollout, act_and_value, steps_envs_in_process
 from infodist.loop.run_io import Sitting, batch_metrics, raw_env_rate
@@ -90,6 +90,18 @@ class RunStreams:
         finally:
             self.state["torch"] = torch.get_rng_state()
             torch.set_rng_state(outer)
+
+    @contextmanager
+    def torch_generator(self) -> Iterator[torch.Generator]:
+        """Torch's stream as a generator of its own, for a block of draws that name it
+        (``exponential_(generator=...)``): the numbers ``torch_only`` draws, with no swap of
+        the global generator around each draw; the stream takes its state back at the end."""
+        generator = torch.Generator()
+        generator.set_state(self.state["torch"])
+        try:
+            yield generator
+        finally:
+            self.state["torch"] = generator.get_state()
 
 
 def declared_by(target: str) -> Any:
@@ -278,16 +290,15 @@ class PopulationTrainer:
         race = torch.empty(len(rollouts), first.env.num_envs, first.num_actions)
         for r in rollouts:
             r.start_batch()
-        for _ in range(first.steps):
-            obs = torch.from_numpy(np.stack([r.observation for r in rollouts]))
-            for k, streams in enumerate(self.streams):
-                with streams.torch_only():
-                    race[k].exponential_()
-            action, log_prob, value = act_and_value(
-                self.encoder, self.actor_head, self.critic, obs, race
-            )
-            for k, r in enumerate(rollouts):
-                r.step(action[k], log_prob[k], None if value is None else value[k])
+        with action_noise(self.streams, race) as draw_race:
+            for _ in range(first.steps):
+                obs = torch.from_numpy(np.stack([r.observation for r in rollouts]))
+                draw_race()
+                action, log_prob, value = act_and_value(
+                    self.encoder, self.actor_head, self.critic, obs, race
+                )
+                for k, r in enumerate(rollouts):
+                    r.step(action[k], log_prob[k], None if value is None else value[k])
         return [r.end_batch() for r in rollouts]
 
     # -- update -----------------------------------------------------------------------------
