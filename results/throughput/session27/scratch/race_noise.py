@@ -1,11 +1,11 @@
 """Per collection step of 4 runs: the runs' action noise drawn under ``torch_only`` (torch's
 global generator swapped per draw, as before) against ``action_noise`` (each stream held as
-a generator of its own); CPU us per step, and whether the draws are the same.
+a generator of its own); CPU us per step. That both draw the same is
+tests/test_population.py::test_action_noise_draws_each_runs_stream_as_swapping_it_in_does.
 
     PYTHONPATH=. python results/throughput/session27/scratch/race_noise.py
 """
 
-import copy
 import time
 
 import torch
@@ -38,17 +38,3 @@ for _ in range(3):
     with action_noise(streams, race) as draw:
         now = cpu_us(draw)
     print(f"swapped per draw {before:.1f} us, held generators {now:.1f} us per step")
-
-a, b = copy.deepcopy(streams), copy.deepcopy(streams)
-expected = []
-for _ in range(5):
-    swapped(a)
-    expected.append(race.clone())
-drawn = []
-with action_noise(b, race) as draw:
-    for _ in range(5):
-        draw()
-        drawn.append(race.clone())
-same = all(torch.equal(x, y) for x, y in zip(drawn, expected, strict=True))
-states = all(torch.equal(x.state["torch"], y.state["torch"]) for x, y in zip(a, b, strict=True))
-print(f"the same races: {same}; the same stream states after: {states}")
