@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
+from infodist.loop import models
 from infodist.loop.models import ConvEncoder, gather_2x2, im2col_2x2, mlp_head, patches_2x2
 
 
@@ -81,6 +82,7 @@ def test_the_cached_cell_index_serves_autograd_after_inference_mode():
     """The gather's index is cached on first use (here, a collection step's, in inference
     mode); made there it would be an inference tensor, which autograd cannot save for the
     backward of a later ``gather_2x2`` under gradient."""
+    models._patch_cells.cache_clear()  # so the inference-mode call below makes the index
     x = torch.randn(3, 4, 6, 5)
     with torch.inference_mode():
         patches_2x2(x)
