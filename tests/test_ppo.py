@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
@@ -234,8 +236,10 @@ def test_the_update_reads_its_metrics_once_and_sums_them_as_python_floats(monkey
                         sums[f"ppo/{key}"] = sums.get(f"ppo/{key}", 0.0) + float(value)
             return {key: value / (cfg.epochs * 4) for key, value in sums.items()}, 0
         reads = []
-        real = torch.Tensor.__float__
-        monkeypatch.setattr(torch.Tensor, "__float__", lambda t: reads.append(1) or real(t))
+        # the ways a metric reaches the host (Adam's CPU step counters use item())
+        for name in ("__float__", "tolist"):
+            real = getattr(torch.Tensor, name)
+            monkeypatch.setattr(torch.Tensor, name, lambda t, real=real: reads.append(1) or real(t))
         metrics = ppo_update(batch, loss, optimizer, buffer, cfg)
         monkeypatch.undo()
         return metrics, len(reads)
@@ -243,4 +247,37 @@ def test_the_update_reads_its_metrics_once_and_sums_them_as_python_floats(monkey
     expected, _ = update(reference=True)
     metrics, reads = update(reference=False)
     assert metrics == expected  # exact
-    assert reads == len(metrics)
+    assert 0 < reads <= len(metrics)  # per update, not per minibatch (8 minibatches here)
+
+
+def test_metric_sums_equal_python_float_sums_when_minibatches_name_other_metrics():
+    """``MetricSums`` stacks a minibatch's metrics where they are the same names in one
+    dtype, and falls back to a sum per name where a minibatch names others or mixes
+    dtypes: the means are the per-name Python float sums, bit for bit, either way."""
+    from infodist.loop.ppo import MetricSums
+
+    gen = torch.Generator().manual_seed(0)
+
+    def scalars(names, dtype=torch.float32):
+        return [(name, torch.randn((), generator=gen, dtype=dtype) * 1e3) for name in names]
+
+    cases = {
+        "the same names": [scalars("abc") for _ in range(5)],
+        "a name appears": [scalars("ab"), scalars("ab"), scalars("abc"), scalars("abc")],
+        "mixed dtypes": [
+            [*scalars("ab"), *scalars("c", torch.float64)],
+            [*scalars("ab"), *scalars("c", torch.float64)],
+        ],
+        "negative zero first": [[("a", torch.tensor(-0.0))], [("a", torch.tensor(-0.0))]],
+    }
+    for case, minibatches in cases.items():
+        sums = MetricSums()
+        expected: dict[str, float] = {}
+        for metrics in minibatches:
+            sums.add(metrics)
+            for name, value in metrics:
+                expected[name] = expected.get(name, 0.0) + float(value)
+        means = sums.means()
+        reference = {name: total / len(minibatches) for name, total in expected.items()}
+        assert means == reference, case
+        assert all(math.copysign(1, means[n]) == math.copysign(1, reference[n]) for n in means)

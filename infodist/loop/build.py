@@ -33,6 +33,7 @@ from infodist.envs.vector_env import FULL_GRID_KEY, NUM_ACTIONS, MiniGridVecEnv
 from infodist.errors import ConfigError
 from infodist.loop.async_rollout import AsyncRollout, check_async
 from infodist.loop.checkpoint import load_checkpoint
+from infodist.loop.flat_adam import FlatAdam
 from infodist.loop.hooks import TrainingHook
 from infodist.loop.models import make_actor_critic
 from infodist.loop.ppo import PPOConfig, make_gae
@@ -101,10 +102,9 @@ def optimizer_groups(loss_module: LossModule) -> list[dict[str, Any]]:
 
 
 def make_optimizer(loss_module: LossModule, ppo: PPOConfig) -> torch.optim.Adam:
-    # foreach: bit for bit the per-tensor Adam (tests/test_ppo.py), in fewer kernels.
-    return torch.optim.Adam(
-        optimizer_groups(loss_module), lr=ppo.lr, eps=ppo.adam_eps, foreach=True
-    )
+    # foreach, on one flat buffer per group: bit for bit the per-tensor Adam
+    # (tests/test_ppo.py, tests/test_flat_adam.py), in fewer kernels.
+    return FlatAdam(optimizer_groups(loss_module), lr=ppo.lr, eps=ppo.adam_eps, foreach=True)
 
 
 def set_torch_threads(requested: int) -> int:

@@ -57,7 +57,12 @@ def _patch_cells(h: int, w: int, c: int, device: torch.device) -> torch.Tensor:
 def gather_2x2(x: torch.Tensor) -> torch.Tensor:
     """``im2col_2x2``'s values, copied by one ``index_select`` instead of four slices and a
     stack: 17 against 51 us for 64 7x7x3 maps, 111 against 320 us for 1,024 3x3x16 maps
-    (docs/benchmarks.md, session 27)."""
+    (docs/benchmarks.md, session 27). Only float32 maps take the gather: torch's CPU
+    ``index_select`` along a row is vectorised for float32 alone, and for uint8, int32,
+    int64 or float64 maps it is 2-4x slower than the four slices (441 against 101 us for
+    256 7x7x3 uint8 maps; session 28), so those keep the slices."""
+    if x.dtype != torch.float32:
+        return im2col_2x2(x)
     n, h, w, c = x.shape
     flat = x.reshape(n, h * w * c)
     picked = flat.index_select(1, _patch_cells(h, w, c, x.device))
@@ -139,7 +144,9 @@ class ConvEncoder(nn.Module):
         batch = obs.shape[:-3]
         x = obs.reshape(-1, *obs.shape[-3:])
         conv1 = self.net[0]
-        h = F.linear(patches_2x2(x).float(), conv2x2_weight(conv1), conv1.bias)
+        # Cells to float before the patches: the same values, and the gather's fast dtype
+        # (57 against 371 us for 256 7x7x3 maps; gather_2x2).
+        h = F.linear(patches_2x2(x.float()), conv2x2_weight(conv1), conv1.bias)
         return self.after_conv1(h).reshape(*batch, self.out_dim)
 
     def after_conv1(self, h: torch.Tensor) -> torch.Tensor:

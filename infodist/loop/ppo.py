@@ -143,8 +143,7 @@ def ppo_update(
     ``float()`` per entry per minibatch would wait for the device a dozen times a minibatch
     (the same sums as Python floats would give, bit for bit)."""
     buffer.load(minibatch_frames(batch.reshape(-1), loss_module))
-    sums: dict[str, torch.Tensor] = {}
-    count = 0
+    sums = MetricSums()
     # Each parameter group is clipped on its own (ITER clips teacher and student apart).
     groups = [group["params"] for group in optimizer.param_groups]
     minibatches = -(-batch.numel() // cfg.minibatch_size)
@@ -159,15 +158,50 @@ def ppo_update(
                 torch.nn.utils.clip_grad_norm_(params, cfg.max_grad_norm) for params in groups
             )
             optimizer.step()
-            for key, value in losses.items():
-                if value.numel() == 1:
-                    add_metric(sums, f"ppo/{key}", value)
-            add_metric(sums, "ppo/grad_norm", grad_norm)
-            count += 1
-    return {key: float(value) / count for key, value in sums.items()}
+            scalars = [(f"ppo/{k}", v) for k, v in losses.items() if v.numel() == 1]
+            sums.add([*scalars, ("ppo/grad_norm", grad_norm)])
+    return sums.means()
 
 
-def add_metric(sums: dict[str, torch.Tensor], key: str, value: torch.Tensor) -> None:
-    """``sums[key] += value`` in float64 on the value's device (no host sync)."""
-    # from 0.0, as a Python sum starts: 0.0 + -0.0 is 0.0
-    sums[key] = sums.get(key, 0.0) + value.detach().reshape(()).double()
+class MetricSums:
+    """A minibatch's scalar metrics summed over an update in float64 on their device, with
+    no host sync until ``means``. Where every minibatch names the same metrics in one
+    dtype (the PPO losses do), they are stacked and added as one vector: three ops a
+    minibatch instead of four per metric (~150 us of a ~7 ms minibatch step for a dozen;
+    docs/benchmarks.md, session 28). Elementwise, the same float64 sums either way."""
+
+    def __init__(self) -> None:
+        self.keys: tuple[str, ...] | None = None
+        self.vector: torch.Tensor | None = None  # the stacked sums, in ``keys`` order
+        self.named: dict[str, torch.Tensor] = {}  # sums of metrics that did not stack
+        self.count = 0
+
+    def add(self, metrics: list[tuple[str, torch.Tensor]]) -> None:
+        keys = tuple(key for key, _ in metrics)
+        values = [value.detach().reshape(()) for _, value in metrics]
+        one_kind = len({(value.dtype, value.device) for value in values}) == 1
+        if self.named or not one_kind or self.keys not in (None, keys):
+            self._unstack()
+            for key, value in zip(keys, values, strict=True):
+                self.named[key] = self.named.get(key, 0.0) + value.double()
+        else:
+            stacked = torch.stack(values).double()
+            if self.vector is None:
+                self.keys = keys
+                self.vector = stacked.new_zeros(len(values))  # 0.0 + -0.0 is 0.0, as before
+            self.vector += stacked
+        self.count += 1
+
+    def _unstack(self) -> None:
+        """Move the stacked sums into ``named`` (minibatches that name other metrics)."""
+        if self.vector is not None:
+            assert self.keys is not None
+            self.named = dict(zip(self.keys, self.vector.unbind(), strict=True))
+            self.vector = None
+
+    def means(self) -> dict[str, float]:
+        """Each metric's mean over the minibatches added (one read of the device)."""
+        if self.vector is not None:
+            assert self.keys is not None
+            return dict(zip(self.keys, (self.vector / self.count).tolist(), strict=True))
+        return {key: float(value) / self.count for key, value in self.named.items()}

@@ -254,7 +254,7 @@ class ProximityEnsemble(_Scoring):
         bias1 = torch.cat([conv.bias for conv in conv1])
         if first.input.kind == "raw":
             x = first.input(obs.reshape(-1, *obs.shape[-3:]))
-            h = F.linear(patches_2x2(x).float(), weight1.reshape(len(weight1), -1), bias1)
+            h = F.linear(patches_2x2(x.float()), weight1.reshape(len(weight1), -1), bias1)
         else:
             h = onehot_conv2x2(first.input.codes(obs), weight1, bias1)
         n = h.shape[0]

@@ -12,6 +12,7 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDict
 
+from infodist.loop.flat_adam import FlatAdam
 from infodist.methods.infodist.buffers import StateBuffer, TransitionBuffer
 from infodist.methods.infodist.demonstrations import demonstration_targets
 from infodist.methods.infodist.ensemble import ProximityEnsemble
@@ -28,9 +29,9 @@ from infodist.methods.infodist.targets import (
 
 
 def make_proximity_optimizer(ensemble: ProximityEnsemble, lr: float = 1e-3) -> torch.optim.Adam:
-    # foreach: the same update bit for bit as the per-tensor loop, in far fewer kernels for
-    # the ensemble's K x 10 parameter tensors.
-    return torch.optim.Adam(ensemble.parameters(), lr=lr, foreach=True)
+    # foreach on one flat buffer (FlatAdam): the same update bit for bit as the per-tensor
+    # loop, in far fewer kernels for the ensemble's K x 10 parameter tensors.
+    return FlatAdam(ensemble.parameters(), lr=lr, foreach=True)
 
 
 class ProximityTrainer:

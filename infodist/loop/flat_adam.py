@@ -1,0 +1,205 @@
+"""Adam whose step runs once over each parameter group's flat buffer.
+
+On the CPU, torch's foreach Adam loops over a group's tensors in C++, about ten kernels a
+tensor: the default actor-critic's 14 tensors cost ~700 us a step, the same arithmetic on one
+buffer ~250 us (docs/benchmarks.md, session 28), ~4% of a default training. The arithmetic is
+elementwise, so stepping one buffer is torch's own Adam on the same values, and the result is
+the per-tensor optimiser's bit for bit (tests/test_flat_adam.py).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+
+#: Adam options under which a group is stepped by torch's Adam, tensor by tensor.
+_PER_TENSOR_OPTIONS = ("amsgrad", "differentiable", "fused", "capturable")
+
+
+@dataclass
+class _FlatGroup:
+    """One parameter group's buffers and the views ``FlatAdam.state`` holds of them."""
+
+    group: dict[str, Any]  # the param group this was built for (identity checked)
+    param: torch.nn.Parameter  # the flat buffer every parameter of the group is a view of
+    inner: torch.optim.Adam  # torch's Adam over ``param`` alone
+    pointers: list[int]  # each parameter's expected data pointer
+    exp_avg: list[torch.Tensor]  # per-parameter views of the flat moments (after a step)
+    exp_avg_sq: list[torch.Tensor]
+    steps: torch.Tensor | None = None  # one step counter per parameter, [len(params)]
+    step_views: list[torch.Tensor] | None = None
+
+
+class FlatAdam(torch.optim.Adam):
+    """``torch.optim.Adam`` (the same constructor, param groups, ``state`` and state dict
+    layout) whose step, for each group it can, concatenates the gradients once and updates
+    one flat buffer that the group's parameters and moments are views of.
+
+    ``self.state`` stays the truth. Each step first checks that a group's parameters and
+    per-parameter moments are still views of its buffers, and rebuilds the buffers from them
+    where something else wrote them: a loaded state dict, a cleared state (ITER), a
+    population writing a run's moments, a parameter's ``data`` reassigned. Each parameter
+    keeps its own step counter (a view of one per-group vector), so a checkpoint loads into
+    torch's Adam as it is. A group it cannot flatten is stepped by torch's Adam exactly as
+    before: a gradient missing this step, parameters of mixed dtype or device, sparse,
+    complex or non-contiguous ones, one of ``_PER_TENSOR_OPTIONS`` set, or moments missing
+    for some parameters or at different steps.
+    """
+
+    def __init__(self, params: Iterable[Any], **options: Any) -> None:
+        super().__init__(params, **options)
+        self._flat: list[_FlatGroup | None] = []
+
+    @torch.no_grad()
+    def step(self, closure: Callable[[], Any] | None = None) -> Any:
+        loss = None
+        if closure is not None:
+            with torch.enable_grad():
+                loss = closure()
+        if not hasattr(self, "_flat"):  # unpickled: __setstate__ keeps torch's fields only
+            self._flat = []
+        per_tensor = [
+            group for index, group in enumerate(self.param_groups) if not self._step_flat(index)
+        ]
+        if per_tensor:
+            self._step_per_tensor(per_tensor)
+        return loss
+
+    # -- one group on its flat buffer ------------------------------------------------------
+    def _step_flat(self, index: int) -> bool:
+        """Step group ``index`` on its flat buffer; False where torch's Adam must step it."""
+        group = self.param_groups[index]
+        params = group["params"]
+        if not params or any(group.get(option) for option in _PER_TENSOR_OPTIONS):
+            return False
+        grads = [p.grad for p in params]
+        if any(g is None or g.is_sparse for g in grads):
+            return False
+        flat = self._flat_group(index, group)
+        if flat is None or not self._moments_ready(flat, params):
+            return False
+        flat.param.grad = torch.cat([g.reshape(-1) for g in grads])
+        inner_group = flat.inner.param_groups[0]
+        for key, value in group.items():
+            if key != "params":
+                inner_group[key] = value
+        flat.inner.step()
+        flat.param.grad = None
+        assert flat.steps is not None
+        flat.steps += 1
+        return True
+
+    def _flat_group(self, index: int, group: dict[str, Any]) -> _FlatGroup | None:
+        """The group's buffers, (re)built where its parameters are no longer their views;
+        None where its parameters cannot share one buffer."""
+        while len(self._flat) <= index:
+            self._flat.append(None)
+        flat = self._flat[index]
+        params = group["params"]
+        if (
+            flat is not None
+            and flat.group is group
+            and len(flat.pointers) == len(params)
+            and all(p.data_ptr() == ptr for p, ptr in zip(params, flat.pointers, strict=True))
+        ):
+            return flat
+        if not _flattenable(params):
+            return None
+        buffer = torch.cat([p.detach().reshape(-1) for p in params])
+        views = _views(buffer, params)
+        for p, view in zip(params, views, strict=True):
+            p.data = view
+        param = torch.nn.Parameter(buffer)
+        inner = torch.optim.Adam([param], **self.defaults)  # the group's options: each step
+        flat = _FlatGroup(group, param, inner, [p.data_ptr() for p in params], [], [])
+        self._flat[index] = flat
+        return flat
+
+    def _moments_ready(self, flat: _FlatGroup, params: list[torch.Tensor]) -> bool:
+        """Whether ``self.state`` holds the group's moments as views of its buffers, after
+        creating them (no state yet) or rebuilding them from ``self.state``."""
+        states = [self.state.get(p) for p in params]
+        if flat.step_views is not None and all(
+            s is not None
+            and s.get("step") is step
+            and s.get("exp_avg") is avg
+            and s.get("exp_avg_sq") is sq
+            for s, step, avg, sq in zip(
+                states, flat.step_views, flat.exp_avg, flat.exp_avg_sq, strict=True
+            )
+        ):
+            return True
+        buffer = flat.param.detach()
+        scalar = torch.float64 if torch.get_default_dtype() == torch.float64 else torch.float32
+        if all(not s for s in states):  # fresh, as torch's Adam initialises a parameter
+            avg, sq = torch.zeros_like(buffer), torch.zeros_like(buffer)
+            steps = torch.zeros(len(params), dtype=scalar)
+        elif all(_adam_state(s, p) for s, p in zip(states, params, strict=True)):
+            counts = {float(s["step"]) for s in states}  # type: ignore[index]
+            if len(counts) != 1:
+                return False
+            avg = torch.cat([s["exp_avg"].reshape(-1) for s in states])  # type: ignore[index]
+            sq = torch.cat([s["exp_avg_sq"].reshape(-1) for s in states])  # type: ignore[index]
+            steps = torch.full((len(params),), counts.pop(), dtype=scalar)
+        else:
+            return False
+        flat.exp_avg, flat.exp_avg_sq = _views(avg, params), _views(sq, params)
+        flat.steps, flat.step_views = steps, list(steps.unbind())
+        for p, step, a, s in zip(
+            params, flat.step_views, flat.exp_avg, flat.exp_avg_sq, strict=True
+        ):
+            self.state[p] = {"step": step, "exp_avg": a, "exp_avg_sq": s}
+        flat.inner.state[flat.param] = {"step": steps[0].clone(), "exp_avg": avg, "exp_avg_sq": sq}
+        return True
+
+    # -- groups torch's Adam steps ---------------------------------------------------------
+    def _step_per_tensor(self, groups: list[dict[str, Any]]) -> None:
+        """torch's Adam step over ``groups`` alone; their flat buffers are rebuilt from
+        ``self.state`` afterwards (its step counters may now differ per parameter)."""
+        every = self.param_groups
+        try:
+            self.param_groups = groups
+            super().step()
+        finally:
+            self.param_groups = every
+        for index, group in enumerate(every):
+            if any(group is g for g in groups) and index < len(self._flat):
+                flat = self._flat[index]
+                if flat is not None:
+                    flat.step_views = None  # the next flat step reads the moments again
+
+
+def _flattenable(params: list[torch.Tensor]) -> bool:
+    """Whether a group's parameters can be views of one flat buffer."""
+    first = params[0]
+    return all(
+        p.dtype == first.dtype
+        and p.device == first.device
+        and p.layout == torch.strided
+        and p.is_floating_point()
+        and p.is_contiguous()
+        for p in params
+    )
+
+
+def _adam_state(state: dict[str, Any] | None, param: torch.Tensor) -> bool:
+    """Whether ``state`` is Adam's plain state for ``param`` (step and two moments)."""
+    return (
+        state is not None
+        and set(state) == {"step", "exp_avg", "exp_avg_sq"}
+        and all(
+            state[key].shape == param.shape
+            and state[key].dtype == param.dtype
+            and state[key].device == param.device
+            for key in ("exp_avg", "exp_avg_sq")
+        )
+    )
+
+
+def _views(buffer: torch.Tensor, params: list[torch.Tensor]) -> list[torch.Tensor]:
+    """``buffer`` split into views shaped as ``params``, in order."""
+    sizes = [p.numel() for p in params]
+    return [part.view(p.shape) for part, p in zip(buffer.split(sizes), params, strict=True)]
