@@ -6,6 +6,7 @@ import pickle
 
 import pytest
 import torch
+from tensordict import TensorDict
 
 from infodist.loop.flat_adam import FlatAdam
 from infodist.loop.models import make_actor_critic
@@ -133,3 +134,31 @@ def test_flat_adam_leaves_per_tensor_groups_to_torch(case):
         opt_theirs.step()
     _same(ours, theirs, opt_ours, opt_theirs)
     assert len({p.untyped_storage().data_ptr() for p in ours}) == len(ours)
+
+
+def test_flat_adam_trains_a_network_as_torch_adam_does_bit_for_bit():
+    """The parameters, as views of the flat buffer, feed the network's matrix products.
+    Each view starts on a 64-byte boundary, as its own allocation would: MKL rounds
+    differently on operands at other offsets, rarely (packed views changed a default
+    training's losses from its 289th step; this loop's 200 steps did not show it), so the
+    alignment is asserted as such."""
+    torch.manual_seed(0)
+    models = [make_actor_critic((7, 7, 3), 7) for _ in range(2)]
+    models[1].load_state_dict(models[0].state_dict())
+    opts = [
+        torch.optim.Adam(models[0].parameters(), lr=1e-3, foreach=True),
+        FlatAdam(models[1].parameters(), lr=1e-3, foreach=True),
+    ]
+    gen = torch.Generator().manual_seed(5)
+    for _ in range(200):
+        obs = torch.randint(0, 11, (256, 7, 7, 3), generator=gen, dtype=torch.uint8)
+        target = torch.randn(256, 1, generator=gen)
+        for model, opt in zip(models, opts, strict=True):
+            opt.zero_grad(set_to_none=True)
+            td = model(TensorDict({"observation": obs}, [256]))
+            loss = (td["state_value"] - target).pow(2).mean() - td["logits"].logsumexp(-1).mean()
+            loss.backward()
+            opt.step()
+    assert all(p.data_ptr() % 64 == 0 for p in models[1].parameters())
+    for p, q in zip(models[0].parameters(), models[1].parameters(), strict=True):
+        assert torch.equal(p, q)

@@ -5,6 +5,10 @@ tensor: the default actor-critic's 14 tensors cost ~700 us a step, the same arit
 buffer ~250 us (docs/benchmarks.md, session 28), ~4% of a default training. The arithmetic is
 elementwise, so stepping one buffer is torch's own Adam on the same values, and the result is
 the per-tensor optimiser's bit for bit (tests/test_flat_adam.py).
+
+Each parameter's view starts on a 64-byte boundary, as its own allocation would: MKL's
+matrix products round differently on operands at other offsets, so packed views (no gaps)
+changed a default training's losses in the last bits from its 289th Adam step on.
 """
 
 from __future__ import annotations
@@ -17,6 +21,9 @@ import torch
 
 #: Adam options under which a group is stepped by torch's Adam, tensor by tensor.
 _PER_TENSOR_OPTIONS = ("amsgrad", "differentiable", "fused", "capturable")
+#: Where each parameter's view starts in the flat buffer: on this boundary, as torch's CPU
+#: allocator aligns every tensor it allocates (c10's 64-byte alignment).
+ALIGN_BYTES = 64
 
 
 @dataclass
@@ -24,6 +31,7 @@ class _FlatGroup:
     """One parameter group's buffers and the views ``FlatAdam.state`` holds of them."""
 
     group: dict[str, Any]  # the param group this was built for (identity checked)
+    layout: _Layout  # where each parameter lies in the buffers
     param: torch.nn.Parameter  # the flat buffer every parameter of the group is a view of
     inner: torch.optim.Adam  # torch's Adam over ``param`` alone
     pointers: list[int]  # each parameter's expected data pointer
@@ -81,7 +89,7 @@ class FlatAdam(torch.optim.Adam):
         flat = self._flat_group(index, group)
         if flat is None or not self._moments_ready(flat, params):
             return False
-        flat.param.grad = torch.cat([g.reshape(-1) for g in grads])
+        flat.param.grad = flat.layout.flatten(grads)
         inner_group = flat.inner.param_groups[0]
         for key, value in group.items():
             if key != "params":
@@ -108,13 +116,13 @@ class FlatAdam(torch.optim.Adam):
             return flat
         if not _flattenable(params):
             return None
-        buffer = torch.cat([p.detach().reshape(-1) for p in params])
-        views = _views(buffer, params)
-        for p, view in zip(params, views, strict=True):
+        layout = _Layout(params)
+        buffer = layout.flatten([p.detach() for p in params])
+        for p, view in zip(params, layout.views(buffer), strict=True):
             p.data = view
         param = torch.nn.Parameter(buffer)
         inner = torch.optim.Adam([param], **self.defaults)  # the group's options: each step
-        flat = _FlatGroup(group, param, inner, [p.data_ptr() for p in params], [], [])
+        flat = _FlatGroup(group, layout, param, inner, [p.data_ptr() for p in params], [], [])
         self._flat[index] = flat
         return flat
 
@@ -141,12 +149,12 @@ class FlatAdam(torch.optim.Adam):
             counts = {float(s["step"]) for s in states}  # type: ignore[index]
             if len(counts) != 1:
                 return False
-            avg = torch.cat([s["exp_avg"].reshape(-1) for s in states])  # type: ignore[index]
-            sq = torch.cat([s["exp_avg_sq"].reshape(-1) for s in states])  # type: ignore[index]
+            avg = flat.layout.flatten([s["exp_avg"] for s in states])  # type: ignore[index]
+            sq = flat.layout.flatten([s["exp_avg_sq"] for s in states])  # type: ignore[index]
             steps = torch.full((len(params),), counts.pop(), dtype=scalar)
         else:
             return False
-        flat.exp_avg, flat.exp_avg_sq = _views(avg, params), _views(sq, params)
+        flat.exp_avg, flat.exp_avg_sq = flat.layout.views(avg), flat.layout.views(sq)
         flat.steps, flat.step_views = steps, list(steps.unbind())
         for p, step, a, s in zip(
             params, flat.step_views, flat.exp_avg, flat.exp_avg_sq, strict=True
@@ -199,7 +207,37 @@ def _adam_state(state: dict[str, Any] | None, param: torch.Tensor) -> bool:
     )
 
 
-def _views(buffer: torch.Tensor, params: list[torch.Tensor]) -> list[torch.Tensor]:
-    """``buffer`` split into views shaped as ``params``, in order."""
-    sizes = [p.numel() for p in params]
-    return [part.view(p.shape) for part, p in zip(buffer.split(sizes), params, strict=True)]
+class _Layout:
+    """Where a group's parameters lie in its flat buffers: in order, each from a multiple of
+    ``ALIGN_BYTES``, zeros between them (Adam leaves zeros with zero gradients zero)."""
+
+    def __init__(self, params: list[torch.Tensor]) -> None:
+        first = params[0]
+        step = max(1, ALIGN_BYTES // first.element_size())
+        self.shapes = [p.shape for p in params]
+        self.starts: list[int] = []
+        at = 0
+        for p in params:
+            self.starts.append(at)
+            at += -(-p.numel() // step) * step
+        self.size = at
+        # zero gaps, so that one cat lays a list of tensors out in this order
+        ends = [start + p.numel() for start, p in zip(self.starts, params, strict=True)]
+        gaps = [nxt - end for end, nxt in zip(ends, [*self.starts[1:], at], strict=True)]
+        self._gaps = [first.new_zeros(gap) if gap else None for gap in gaps]
+
+    def flatten(self, tensors: list[torch.Tensor]) -> torch.Tensor:
+        """``tensors`` (shaped as the parameters) laid out in one new buffer: one ``cat``."""
+        parts: list[torch.Tensor] = []
+        for tensor, gap in zip(tensors, self._gaps, strict=True):
+            parts.append(tensor.reshape(-1))
+            if gap is not None:
+                parts.append(gap)
+        return torch.cat(parts)
+
+    def views(self, buffer: torch.Tensor) -> list[torch.Tensor]:
+        """Each parameter's view of ``buffer``."""
+        return [
+            buffer[start : start + shape.numel()].view(shape)
+            for start, shape in zip(self.starts, self.shapes, strict=True)
+        ]
