@@ -31,6 +31,14 @@ def _grads(params_pairs, gen: torch.Generator, step: int) -> None:
         ours.grad, theirs.grad = grad.clone(), grad.clone()
 
 
+def _step_both(ours, theirs, optimizers, gen: torch.Generator, steps: range) -> None:
+    """``steps`` steps of both optimisers on the same fresh gradients."""
+    for step in steps:
+        _grads(zip(ours, theirs, strict=True), gen, step)
+        for optimizer in optimizers:
+            optimizer.step()
+
+
 def _same(ours, theirs, opt_ours, opt_theirs) -> None:
     for p, q in zip(ours, theirs, strict=True):
         assert torch.equal(p, q)
@@ -44,11 +52,7 @@ def _same(ours, theirs, opt_ours, opt_theirs) -> None:
 def test_flat_adam_steps_are_torch_adams_bit_for_bit(options):
     ours, theirs, kw = _twins(**options)
     opt_ours, opt_theirs = FlatAdam(ours, **kw), torch.optim.Adam(theirs, **kw)
-    gen = torch.Generator().manual_seed(1)
-    for step in range(200):
-        _grads(zip(ours, theirs, strict=True), gen, step)
-        opt_ours.step()
-        opt_theirs.step()
+    _step_both(ours, theirs, (opt_ours, opt_theirs), torch.Generator().manual_seed(1), range(200))
     _same(ours, theirs, opt_ours, opt_theirs)
     # it did step on the flat buffer: every parameter is a view of one storage
     assert len({p.untyped_storage().data_ptr() for p in ours}) == 1
@@ -60,10 +64,7 @@ def test_flat_adam_state_dicts_load_either_way_and_resume_identically():
     ours, theirs, kw = _twins()
     opt_ours, opt_theirs = FlatAdam(ours, **kw), torch.optim.Adam(theirs, **kw)
     gen = torch.Generator().manual_seed(2)
-    for step in range(5):
-        _grads(zip(ours, theirs, strict=True), gen, step)
-        opt_ours.step()
-        opt_theirs.step()
+    _step_both(ours, theirs, (opt_ours, opt_theirs), gen, range(5))
     saved_ours = pickle.loads(pickle.dumps(opt_ours.state_dict()))
     saved_theirs = pickle.loads(pickle.dumps(opt_theirs.state_dict()))
     # swap: torch's Adam resumes FlatAdam's state, FlatAdam resumes torch's
@@ -71,10 +72,7 @@ def test_flat_adam_state_dicts_load_either_way_and_resume_identically():
     swapped_theirs.load_state_dict(saved_ours)
     swapped_ours = FlatAdam(ours, **kw)
     swapped_ours.load_state_dict(saved_theirs)
-    for step in range(5, 40):
-        _grads(zip(ours, theirs, strict=True), gen, step)
-        swapped_ours.step()
-        swapped_theirs.step()
+    _step_both(ours, theirs, (swapped_ours, swapped_theirs), gen, range(5, 40))
     _same(ours, theirs, swapped_ours, swapped_theirs)
     assert float(swapped_theirs.state[theirs[0]]["step"]) == 40.0  # not 14 x 35 + 5
 
@@ -86,17 +84,13 @@ def test_flat_adam_follows_whatever_writes_its_state_or_parameters():
     opt_ours, opt_theirs = FlatAdam(ours, **kw), torch.optim.Adam(theirs, **kw)
     gen = torch.Generator().manual_seed(3)
 
-    def both_step(step: int) -> None:
-        _grads(zip(ours, theirs, strict=True), gen, step)
-        opt_ours.step()
-        opt_theirs.step()
+    def both_step(*steps: int) -> None:
+        _step_both(ours, theirs, (opt_ours, opt_theirs), gen, range(steps[0], steps[-1] + 1))
 
-    for step in range(3):
-        both_step(step)
+    both_step(0, 2)
     opt_ours.state.clear()
     opt_theirs.state.clear()
-    for step in range(3, 6):
-        both_step(step)
+    both_step(3, 5)
     for p, q in zip(ours, theirs, strict=True):
         moments = {"exp_avg": torch.rand(p.shape, generator=gen)}
         moments["exp_avg_sq"] = torch.rand(p.shape, generator=gen)
@@ -113,8 +107,7 @@ def test_flat_adam_follows_whatever_writes_its_state_or_parameters():
     ours[5].grad = theirs[5].grad = None  # torch's Adam skips it, and so must this one
     opt_ours.step()
     opt_theirs.step()
-    for step in range(9, 12):  # steps now differ per parameter: per tensor from here
-        both_step(step)
+    both_step(9, 11)  # steps now differ per parameter: per tensor from here
     _same(ours, theirs, opt_ours, opt_theirs)
 
 
@@ -127,11 +120,7 @@ def test_flat_adam_leaves_per_tensor_groups_to_torch(case):
         ours.append(torch.nn.Parameter(extra.clone()))
         theirs.append(torch.nn.Parameter(extra.clone()))
     opt_ours, opt_theirs = FlatAdam(ours, **kw), torch.optim.Adam(theirs, **kw)
-    gen = torch.Generator().manual_seed(4)
-    for step in range(10):
-        _grads(zip(ours, theirs, strict=True), gen, step)
-        opt_ours.step()
-        opt_theirs.step()
+    _step_both(ours, theirs, (opt_ours, opt_theirs), torch.Generator().manual_seed(4), range(10))
     _same(ours, theirs, opt_ours, opt_theirs)
     assert len({p.untyped_storage().data_ptr() for p in ours}) == len(ours)
 

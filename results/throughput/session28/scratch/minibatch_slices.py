@@ -1,29 +1,21 @@
-"""A minibatch as an index of the batch against a slice of a once-permuted batch (us, scratch)."""
+"""A minibatch as an index of the batch against a slice of a batch permuted once per epoch.
+
+    PYTHONPATH=. python results/throughput/session28/scratch/minibatch_slices.py
+
+us per 256-frame minibatch on a default training's first collected, GAE'd batch (2,048
+frames): 8 indexed minibatches, or one permutation of the batch then 8 contiguous slices
+(the same rows). Measured and not kept: ~30 us a minibatch (docs/benchmarks.md, session 28).
+"""
 
 import statistics
 import time
 
 import torch
 
-from infodist.loop.ppo import minibatch_frames
+from scripts.bench_loss import collected_minibatch
 
 torch.set_num_threads(1)
-import tempfile
-
-from infodist.config import compose
-from infodist.loop.trainer import Trainer
-from infodist.stages.cache import prepare
-
-with tempfile.TemporaryDirectory() as run_dir:
-    cfg = compose([f"run_dir={run_dir}", f"cache_dir={run_dir}/cache", "progress=false"])
-    trainer = Trainer(prepare(cfg))
-    collector = trainer.make_collector()
-    batch = next(iter(collector))
-    collector.shutdown()
-with torch.no_grad():
-    trainer.gae(batch)
-frames = minibatch_frames(batch.reshape(-1), trainer.loss_module)
-print(frames)
+_, frames = collected_minibatch(2048)  # the whole batch, in a random order
 order = torch.randperm(2048)
 
 
@@ -33,27 +25,27 @@ def indexed():
 
 
 def sliced():
-    p = frames[order]
+    permuted = frames[order]
     for i in range(8):
-        p[i * 256 : (i + 1) * 256]
+        permuted[i * 256 : (i + 1) * 256]
 
 
 def clock(fn, n=50):
     for _ in range(5):
         fn()
-    s = time.perf_counter()
+    start = time.perf_counter()
     for _ in range(n):
         fn()
-    return (time.perf_counter() - s) / n * 1e6 / 8
+    return (time.perf_counter() - start) / n * 1e6 / 8
 
 
-r = {"index per minibatch": [], "permute once, slices": []}
+rounds = {"index per minibatch": [], "permute once, slices": []}
 for _ in range(7):
-    r["index per minibatch"].append(clock(indexed))
-    r["permute once, slices"].append(clock(sliced))
-for k, v in r.items():
-    print(f"{k}: {statistics.median(v):.1f} us per minibatch")
-p = frames[order]
-assert all(
-    (p[i * 256 : (i + 1) * 256] == frames[order[i * 256 : (i + 1) * 256]]).all() for i in range(8)
-)
+    rounds["index per minibatch"].append(clock(indexed))
+    rounds["permute once, slices"].append(clock(sliced))
+for name, values in rounds.items():
+    print(f"{name}: {statistics.median(values):.1f} us per minibatch")
+permuted = frames[order]
+for i in range(8):
+    rows = slice(i * 256, (i + 1) * 256)
+    assert (permuted[rows] == frames[order[rows]]).all()
