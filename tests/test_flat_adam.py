@@ -151,3 +151,19 @@ def test_flat_adam_trains_a_network_as_torch_adam_does_bit_for_bit():
     assert all(p.data_ptr() % 64 == 0 for p in models[1].parameters())
     for p, q in zip(models[0].parameters(), models[1].parameters(), strict=True):
         assert torch.equal(p, q)
+
+
+def test_flat_adam_lays_each_parameter_out_where_its_own_allocation_would_start():
+    """64-byte boundaries on the CPU, 512 on other devices (meta stands in for CUDA here);
+    zeros between the views."""
+    from infodist.loop.flat_adam import _Layout
+
+    for device, boundary in (("cpu", 64), ("meta", 512)):
+        params = [torch.zeros(shape, device=device) for shape in ((3, 5), (7,), (1,), (64, 64))]
+        layout = _Layout(params)
+        assert all(start * 4 % boundary == 0 for start in layout.starts), device
+        assert layout.starts == sorted(layout.starts)
+        assert layout.size >= layout.starts[-1] + params[-1].numel()
+    cpu = [torch.full((3, 5), 1.0), torch.full((7,), 2.0)]
+    flat = _Layout(cpu).flatten(cpu)
+    assert flat.tolist() == [1.0] * 15 + [0.0] + [2.0] * 7 + [0.0] * 9

@@ -6,9 +6,9 @@ buffer ~250 us (docs/benchmarks.md, session 28), ~4% of a default training. The 
 elementwise, so stepping one buffer is torch's own Adam on the same values, and the result is
 the per-tensor optimiser's bit for bit (tests/test_flat_adam.py).
 
-Each parameter's view starts on a 64-byte boundary, as its own allocation would: MKL's
-matrix products round differently on operands at other offsets, so packed views (no gaps)
-changed a default training's losses in the last bits from its 289th Adam step on.
+Each parameter's view starts where its own allocation would (a 64-byte boundary on the CPU):
+MKL's matrix products round differently on operands at other offsets, so packed views (no
+gaps) changed a default training's losses in the last bits from its 289th Adam step on.
 """
 
 from __future__ import annotations
@@ -21,9 +21,16 @@ import torch
 
 #: Adam options under which a group is stepped by torch's Adam, tensor by tensor.
 _PER_TENSOR_OPTIONS = ("amsgrad", "differentiable", "fused", "capturable")
-#: Where each parameter's view starts in the flat buffer: on this boundary, as torch's CPU
-#: allocator aligns every tensor it allocates (c10's 64-byte alignment).
-ALIGN_BYTES = 64
+#: Where each parameter's view starts in the flat buffer, by device type: on the boundary
+#: torch's allocator gives every tensor it allocates (c10's 64 bytes on the CPU; the CUDA
+#: caching allocator's 512-byte blocks elsewhere).
+ALIGN_BYTES = {"cpu": 64}
+OTHER_DEVICES_ALIGN_BYTES = 512
+
+
+def align_bytes(device: torch.device) -> int:
+    """The boundary a parameter's view starts on for tensors on ``device``."""
+    return ALIGN_BYTES.get(device.type, OTHER_DEVICES_ALIGN_BYTES)
 
 
 @dataclass
@@ -209,11 +216,11 @@ def _adam_state(state: dict[str, Any] | None, param: torch.Tensor) -> bool:
 
 class _Layout:
     """Where a group's parameters lie in its flat buffers: in order, each from a multiple of
-    ``ALIGN_BYTES``, zeros between them (Adam leaves zeros with zero gradients zero)."""
+    ``align_bytes``, zeros between them (Adam leaves zeros with zero gradients zero)."""
 
     def __init__(self, params: list[torch.Tensor]) -> None:
         first = params[0]
-        step = max(1, ALIGN_BYTES // first.element_size())
+        step = max(1, align_bytes(first.device) // first.element_size())
         self.shapes = [p.shape for p in params]
         self.starts: list[int] = []
         at = 0
