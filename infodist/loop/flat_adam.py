@@ -41,7 +41,6 @@ class _FlatGroup:
     layout: _Layout  # where each parameter lies in the buffers
     param: torch.nn.Parameter  # the flat buffer every parameter of the group is a view of
     inner: torch.optim.Adam  # torch's Adam over ``param`` alone
-    pointers: list[int]  # each parameter's expected data pointer
     exp_avg: list[torch.Tensor]  # per-parameter views of the flat moments (after a step)
     exp_avg_sq: list[torch.Tensor]
     steps: torch.Tensor | None = None  # one step counter per parameter, [len(params)]
@@ -77,7 +76,7 @@ class FlatAdam(torch.optim.Adam):
         if not hasattr(self, "_flat"):  # unpickled: __setstate__ keeps torch's fields only
             self._flat = []
         per_tensor = [
-            group for index, group in enumerate(self.param_groups) if not self._step_flat(index)
+            index for index in range(len(self.param_groups)) if not self._step_flat(index)
         ]
         if per_tensor:
             self._step_per_tensor(per_tensor)
@@ -114,12 +113,7 @@ class FlatAdam(torch.optim.Adam):
             self._flat.append(None)
         flat = self._flat[index]
         params = group["params"]
-        if (
-            flat is not None
-            and flat.group is group
-            and len(flat.pointers) == len(params)
-            and all(p.data_ptr() == ptr for p, ptr in zip(params, flat.pointers, strict=True))
-        ):
+        if flat is not None and flat.group is group and flat.layout.holds(params, flat.param):
             return flat
         if not _flattenable(params):
             return None
@@ -129,7 +123,7 @@ class FlatAdam(torch.optim.Adam):
             p.data = view
         param = torch.nn.Parameter(buffer)
         inner = torch.optim.Adam([param], **self.defaults)  # the group's options: each step
-        flat = _FlatGroup(group, layout, param, inner, [p.data_ptr() for p in params], [], [])
+        flat = _FlatGroup(group, layout, param, inner, [], [])
         self._flat[index] = flat
         return flat
 
@@ -171,20 +165,20 @@ class FlatAdam(torch.optim.Adam):
         return True
 
     # -- groups torch's Adam steps ---------------------------------------------------------
-    def _step_per_tensor(self, groups: list[dict[str, Any]]) -> None:
-        """torch's Adam step over ``groups`` alone; their flat buffers are rebuilt from
-        ``self.state`` afterwards (its step counters may now differ per parameter)."""
+    def _step_per_tensor(self, indices: list[int]) -> None:
+        """torch's Adam step over the groups at ``indices`` alone; their flat buffers are
+        rebuilt from ``self.state`` afterwards (its step counters may now differ per
+        parameter)."""
         every = self.param_groups
         try:
-            self.param_groups = groups
+            self.param_groups = [every[index] for index in indices]
             super().step()
         finally:
             self.param_groups = every
-        for index, group in enumerate(every):
-            if any(group is g for g in groups) and index < len(self._flat):
-                flat = self._flat[index]
-                if flat is not None:
-                    flat.step_views = None  # the next flat step reads the moments again
+        for index in indices:
+            flat = self._flat[index] if index < len(self._flat) else None
+            if flat is not None:
+                flat.step_views = None  # the next flat step reads the moments again
 
 
 def _flattenable(params: list[torch.Tensor]) -> bool:
@@ -241,6 +235,15 @@ class _Layout:
             if gap is not None:
                 parts.append(gap)
         return torch.cat(parts)
+
+    def holds(self, params: list[torch.Tensor], buffer: torch.Tensor) -> bool:
+        """Whether ``params`` are still this layout's views of ``buffer`` (nothing has
+        reassigned their ``data``)."""
+        base, size = buffer.data_ptr(), buffer.element_size()
+        return len(params) == len(self.starts) and all(
+            p.data_ptr() == base + start * size
+            for p, start in zip(params, self.starts, strict=True)
+        )
 
     def views(self, buffer: torch.Tensor) -> list[torch.Tensor]:
         """Each parameter's view of ``buffer``."""

@@ -59,7 +59,7 @@ def gather_2x2(x: torch.Tensor) -> torch.Tensor:
     stack: 17 against 51 us for 64 7x7x3 maps, 111 against 320 us for 1,024 3x3x16 maps
     (docs/benchmarks.md, session 27). Only float32 maps take the gather: torch's CPU
     ``index_select`` along a row is vectorised for float32 alone, and for uint8, int32,
-    int64 or float64 maps it is 2-4x slower than the four slices (441 against 101 us for
+    int64 or float64 maps it is 2-4x slower than the four slices (396 against 104 us for
     256 7x7x3 uint8 maps; session 28), so those keep the slices."""
     if x.dtype != torch.float32:
         return im2col_2x2(x)
@@ -145,7 +145,7 @@ class ConvEncoder(nn.Module):
         x = obs.reshape(-1, *obs.shape[-3:])
         conv1 = self.net[0]
         # Cells to float before the patches: the same values, and the gather's fast dtype
-        # (57 against 371 us for 256 7x7x3 maps; gather_2x2).
+        # (58.7 against 512.1 us for 256 uint8 7x7x3 maps; docs/benchmarks.md, session 28).
         h = F.linear(patches_2x2(x.float()), conv2x2_weight(conv1), conv1.bias)
         return self.after_conv1(h).reshape(*batch, self.out_dim)
 
